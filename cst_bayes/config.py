@@ -1,0 +1,322 @@
+"""CSTConfig: the TOML schema, its validation, and builders for models and libraries.
+
+Example file::
+
+    [cst]
+    expected_length = 150    # k; geometric segment lengths, p = 1/k
+    max_particles = 120      # N
+    resample_to = 60         # M
+    gamma = 1.0
+    delta = 1e-4             # weight prior precision lambda
+    sigma2_v = 3600.0        # with beta_v; or give u and v directly (exactly one pair)
+    beta_v = 1e-6
+    [columns]
+    reward = "reward"
+    motor = "motor_mode"     # optional
+    [[abstraction]]
+    name = "torso-button"
+    columns = ["button_dist", "button_angle"]
+    basis = "fourier"        # an entry-point name; the keys below go to that plugin
+    order = 1
+    ranges = [[0.0, 400.0], [-3.1416, 3.1416]]
+    motor = "torso"          # optional
+    [merge]                  # optional: skill-tree merging (Section 4)
+    order = 5
+    sigma2_v = 250000.0
+    beta_v = 1e-6
+
+Every table rejects unknown keys, naming the key and the valid ones: a typo is never ignored.
+Keys of ``[cst]`` that the engine does not own (``delta``, ``gamma``, the noise prior) go to the
+segment-model plugin named by ``model`` (default ``bayes_linear``), which validates them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from cst_bayes.errors import ConfigError, PluginError
+from cst_bayes.priors import noise_prior
+
+__all__ = ["CSTConfig", "MergeConfig", "noise_prior", "RESAMPLERS"]
+
+RESAMPLERS = ("stratified_optimal", "systematic")
+_ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
+_MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap")
+
+
+def _int(table: str, key: str, value: Any, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise ConfigError(f"[{table}] {key} must be an integer >= {lo}, got {value!r}")
+    return value
+
+
+def _float(table: str, key: str, value: Any, lo: float, inclusive: bool = False) -> float:
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if ok:
+        ok = value >= lo if inclusive else value > lo
+        ok = ok and value == value and value != float("inf")
+    if not ok:
+        raise ConfigError(f"[{table}] {key} must be a finite number {'>=' if inclusive else '>'} "
+                          f"{lo}, got {value!r}")
+    return float(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class MergeConfig:
+    """The ``[merge]`` table: statistics and rules for merging chains into trees (Section 4).
+
+    Attributes:
+        order: basis order of the merge statistics (the paper: 5th or 3rd order Fourier); it
+            replaces ``order`` in every abstraction that has one.
+        model_options: the merge model's hyperparameters (its own noise prior and ``delta``;
+            ``gamma`` defaults to the segmentation's, since both regress the same returns).
+        alignment_variance: variance of the isotropic Gaussians of the alignment bias, in the
+            abstraction's scaled state space; None switches the bias off.
+        wait_tolerance: a segment whose abstraction state moves less than this (max absolute
+            change of any column, in the column's units) is a "wait skill" (footnote 7).
+        excise_waits: remove wait skills before merging (default on).
+        overlap: the entry-point-free name of the overlap test (built in: ``bounding_box``).
+    """
+
+    order: int = 5
+    model_options: dict[str, Any] = dataclasses.field(
+        default_factory=lambda: {"delta": 1e-4, "sigma2_v": 500.0**2, "beta_v": 1e-6}
+    )
+    alignment_variance: float | None = None
+    wait_tolerance: float = 1e-3
+    excise_waits: bool = True
+    overlap: str = "bounding_box"
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any]) -> MergeConfig:
+        table = dict(table)
+        engine = {k: table.pop(k) for k in _MERGE_ENGINE_KEYS if k in table}
+        kw: dict[str, Any] = {}
+        if "order" in engine:
+            kw["order"] = _int("merge", "order", engine["order"], 0)
+        if "alignment_variance" in engine:
+            kw["alignment_variance"] = _float(
+                "merge", "alignment_variance", engine["alignment_variance"], 0.0
+            )
+        if "wait_tolerance" in engine:
+            kw["wait_tolerance"] = _float(
+                "merge", "wait_tolerance", engine["wait_tolerance"], 0.0, inclusive=True
+            )
+        if "excise_waits" in engine:
+            if not isinstance(engine["excise_waits"], bool):
+                raise ConfigError(f"[merge] excise_waits must be true or false, "
+                                  f"got {engine['excise_waits']!r}")
+            kw["excise_waits"] = engine["excise_waits"]
+        if "overlap" in engine:
+            if not isinstance(engine["overlap"], str):
+                raise ConfigError(f"[merge] overlap must be a name, got {engine['overlap']!r}")
+            kw["overlap"] = engine["overlap"]
+        if table:
+            kw["model_options"] = table
+        return cls(**kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"order": self.order, **self.model_options}
+        if self.alignment_variance is not None:
+            out["alignment_variance"] = self.alignment_variance
+        out.update(wait_tolerance=self.wait_tolerance, excise_waits=self.excise_waits,
+                   overlap=self.overlap)
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class CSTConfig:
+    """Everything a run needs; build it from TOML (:meth:`from_toml`) or directly in Python.
+
+    Attributes:
+        expected_length: k, the expected segment length (p = 1/k), >= 1.
+        max_particles: N, the live-particle count that triggers resampling.
+        resample_to: M < N, the number of particles kept by resampling.
+        model: entry-point name of the segment model.
+        model_options: hyperparameters passed to the model plugin (for ``bayes_linear``:
+            ``delta``, ``gamma`` and the noise prior).
+        resampler: ``stratified_optimal`` (Fearnhead and Liu 2007) or ``systematic``.
+        seed: the default PRNG seed of the online detector.
+        reward_column: name of the reward column.
+        motor_column: name of the motor-mode column, or None (no motor rule).
+        abstractions: the ``[[abstraction]]`` tables, in order.
+        merge: the ``[merge]`` table, or None when the config has none.
+    """
+
+    expected_length: float = 150.0
+    max_particles: int = 120
+    resample_to: int = 60
+    model: str = "bayes_linear"
+    model_options: dict[str, Any] = dataclasses.field(
+        default_factory=lambda: {"delta": 1e-4, "gamma": 1.0, "sigma2_v": 3600.0, "beta_v": 1e-6}
+    )
+    resampler: str = "stratified_optimal"
+    seed: int = 0
+    reward_column: str = "reward"
+    motor_column: str | None = None
+    abstractions: tuple[dict[str, Any], ...] = ()
+    merge: MergeConfig | None = None
+
+    def __post_init__(self) -> None:
+        _float("cst", "expected_length", self.expected_length, 1.0, inclusive=True)
+        _int("cst", "max_particles", self.max_particles, 2)
+        _int("cst", "resample_to", self.resample_to, 1)
+        if self.resample_to >= self.max_particles:
+            raise ConfigError(
+                f"[cst] resample_to ({self.resample_to}) must be < max_particles "
+                f"({self.max_particles})"
+            )
+        if self.resampler not in RESAMPLERS:
+            raise ConfigError(f"[cst] resampler must be one of {list(RESAMPLERS)}, "
+                              f"got {self.resampler!r}")
+        _int("cst", "seed", self.seed, 0)
+        object.__setattr__(self, "abstractions", tuple(dict(a) for a in self.abstractions))
+        self.build_model()  # validates the model options now, not at first use
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> CSTConfig:
+        """Build from the parsed TOML structure (tables ``cst``, ``columns``, ``abstraction``,
+        ``merge``)."""
+        data = dict(data)
+        top = ("cst", "columns", "abstraction", "merge")
+        unknown = sorted(set(data) - set(top))
+        if unknown:
+            raise ConfigError(f"unknown top-level table(s) {unknown}; valid: {list(top)}")
+        cst = dict(data.get("cst", {}))
+        kw: dict[str, Any] = {k: cst.pop(k) for k in _ENGINE_KEYS if k in cst}
+        if cst:
+            kw["model_options"] = cst
+        cols = dict(data.get("columns", {}))
+        bad = sorted(set(cols) - {"reward", "motor"})
+        if bad:
+            raise ConfigError(f"[columns] unknown key(s) {bad}; valid: ['motor', 'reward']")
+        for key in ("reward", "motor"):
+            if key in cols and not isinstance(cols[key], str):
+                raise ConfigError(f"[columns] {key} must be a column name, got {cols[key]!r}")
+        kw["reward_column"] = cols.get("reward", "reward")
+        kw["motor_column"] = cols.get("motor")
+        abstractions = data.get("abstraction", [])
+        if not isinstance(abstractions, list) or not all(isinstance(a, dict) for a in abstractions):
+            raise ConfigError("'abstraction' must be an array of tables ([[abstraction]])")
+        kw["abstractions"] = tuple(abstractions)
+        if "merge" in data:
+            kw["merge"] = MergeConfig.from_dict(data["merge"])
+        return cls(**kw)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> CSTConfig:
+        """Read a TOML config file; errors name the file and the problem."""
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"config file {str(path)!r} does not exist")
+        try:
+            data = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: malformed TOML: {exc}") from exc
+        try:
+            return cls.from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from exc
+
+    def replace(self, **changes: Any) -> CSTConfig:
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML structure that :meth:`from_dict` reads back."""
+        cst = {k: getattr(self, k) for k in _ENGINE_KEYS}
+        cst.update(self.model_options)
+        cols: dict[str, Any] = {"reward": self.reward_column}
+        if self.motor_column is not None:
+            cols["motor"] = self.motor_column
+        out: dict[str, Any] = {"cst": cst, "columns": cols,
+                               "abstraction": [dict(a) for a in self.abstractions]}
+        if self.merge is not None:
+            out["merge"] = self.merge.to_dict()
+        return out
+
+    def to_toml(self) -> str:
+        """Serialise as TOML (the subset this schema uses: scalars, arrays, tables)."""
+        def value(v: Any) -> str:
+            if isinstance(v, bool):
+                return "true" if v else "false"
+            if isinstance(v, int | float):
+                return repr(v) if not isinstance(v, float) else repr(float(v))
+            if isinstance(v, str):
+                return json.dumps(v)
+            if isinstance(v, list | tuple):
+                return "[" + ", ".join(value(x) for x in v) + "]"
+            raise ConfigError(f"cannot write {v!r} as TOML")
+
+        d = self.to_dict()
+        lines: list[str] = []
+        for table in ("cst", "columns"):
+            lines.append(f"[{table}]")
+            lines += [f"{k} = {value(v)}" for k, v in d[table].items() if v is not None]
+            lines.append("")
+        for a in d["abstraction"]:
+            lines.append("[[abstraction]]")
+            lines += [f"{k} = {value(v)}" for k, v in a.items() if v is not None]
+            lines.append("")
+        if "merge" in d:
+            lines.append("[merge]")
+            lines += [f"{k} = {value(v)}" for k, v in d["merge"].items()]
+            lines.append("")
+        return "\n".join(lines)
+
+    # -- builders ----------------------------------------------------------------------------
+    @property
+    def p(self) -> float:
+        """The geometric changepoint probability 1/k."""
+        return 1.0 / self.expected_length
+
+    def build_model(self):
+        """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance)."""
+        from cst_bayes.plugins import load_model
+
+        try:
+            return load_model(self.model).from_config(dict(self.model_options))
+        except (ConfigError, PluginError) as exc:
+            raise type(exc)(f"[cst] {exc} (engine keys: {list(_ENGINE_KEYS)})") from exc
+
+    def build_library(self):
+        """The :class:`~cst_bayes.AbstractionLibrary` of the ``[[abstraction]]`` tables."""
+        from cst_bayes.abstraction import AbstractionLibrary
+
+        return AbstractionLibrary.from_config(self.abstractions)
+
+    def _merge(self) -> MergeConfig:
+        return self.merge if self.merge is not None else MergeConfig()
+
+    def build_merge_model(self):
+        """The merge model: the same plugin with the ``[merge]`` hyperparameters."""
+        from cst_bayes.plugins import load_model
+
+        opts = dict(self._merge().model_options)
+        if "gamma" in self.model_options and "gamma" not in opts:
+            opts["gamma"] = self.model_options["gamma"]
+        try:
+            return load_model(self.model).from_config(opts)
+        except (ConfigError, PluginError) as exc:
+            raise type(exc)(f"[merge] {exc}") from exc
+
+    def build_merge_library(self):
+        """The abstraction library with every ``order`` replaced by ``[merge] order``."""
+        return self.build_library().with_options(order=self._merge().order)
+
+    def load_demonstration(self, path: str | Path):
+        """Read a CSV demonstration with this config's reward and motor columns."""
+        from cst_bayes.demonstration import Demonstration
+
+        return Demonstration.from_csv(path, reward=self.reward_column, motor=self.motor_column)
+
+    def demonstration(self, frame, name: str = "demonstration"):
+        """Wrap a DataFrame with this config's reward and motor columns."""
+        from cst_bayes.demonstration import Demonstration
+
+        return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)

@@ -1,0 +1,1 @@
+"""Inference over segmentations: pure functions of arrays (``SegmentationData``) only."""

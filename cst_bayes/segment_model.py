@@ -1,0 +1,116 @@
+"""The segment-model protocol: pure functions over NamedTuple sufficient statistics.
+
+A segment model scores how well one abstraction's basis functions explain the (truncated)
+returns of a segment, from statistics updated one step at a time (the paper's Figure 6), so that
+a detector never re-reads the data of a segment.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from cst_bayes.errors import ConfigError
+
+__all__ = ["SegmentModel"]
+
+
+class SegmentModel:
+    """Base class of segment-model plugins.
+
+    The instance holds the hyperparameters (plain Python floats, fixed at construction); its
+    methods are pure functions of arrays and NamedTuple pytrees, safe under ``jit``, ``vmap`` and
+    ``lax.scan``. A subclass must implement:
+
+    * ``init(m) -> stats``: the statistics of an empty segment for ``m`` basis functions; a
+      NamedTuple of arrays whose shapes depend on ``m`` only.
+    * ``update(stats, phi_t, r_t) -> stats``: add one step (features ``(m,)``, reward ``()``).
+    * ``log_evidence(stats, n) -> ()``: log P(segment | model) of ``n`` steps (Eq. 12).
+    * ``merge(a, b) -> stats``: statistics of the union of two segments (Section 4); the
+      per-segment traces that only ``update`` needs may be reset.
+    * ``log_evidence_separate(a, b, n_a, n_b) -> ()``: log probability of the data of two
+      segments (``n_a`` and ``n_b`` steps) when each has its own weights (Eq. 15), over the same
+      data as ``log_evidence(merge(a, b), n_a + n_b)`` so the two are comparable.
+    * ``from_config(table)`` (classmethod) if it takes hyperparameters: validate every key.
+
+    Models must be invariant to zero-padded feature columns (a library pads every abstraction
+    to its largest ``m``): the evidence of ``[phi, 0]`` must equal that of ``phi``.
+    :meth:`update_many` and :meth:`stats_of` are provided.
+
+    Example: the mean of the reward signal (gamma = 0) with known noise variance ``s2`` and a
+    N(0, ``t2``) prior, ignoring the features; a changepoint model for a piecewise-constant
+    signal. Its evidence is a multivariate normal density, checked here against scipy.
+
+    >>> from typing import NamedTuple
+    >>> import jax.numpy as jnp, numpy as np
+    >>> from scipy.stats import multivariate_normal
+    >>> from cst_bayes import SegmentModel
+    >>> class MeanStats(NamedTuple):
+    ...     sum_y: jnp.ndarray
+    ...     sum_y2: jnp.ndarray
+    >>> class GaussianMean(SegmentModel):
+    ...     def __init__(self, s2=1.0, t2=10.0):
+    ...         self.s2, self.t2 = float(s2), float(t2)
+    ...     def init(self, m):
+    ...         return MeanStats(jnp.zeros(()), jnp.zeros(()))
+    ...     def update(self, stats, phi_t, r_t):
+    ...         return MeanStats(stats.sum_y + r_t, stats.sum_y2 + r_t**2)
+    ...     def log_evidence(self, stats, n):
+    ...         s2, t2 = self.s2, self.t2
+    ...         quad = stats.sum_y2 - t2 * stats.sum_y**2 / (s2 + n * t2)
+    ...         return -0.5 * (n * jnp.log(2 * jnp.pi * s2) + jnp.log1p(n * t2 / s2) + quad / s2)
+    ...     def merge(self, a, b):
+    ...         return MeanStats(a.sum_y + b.sum_y, a.sum_y2 + b.sum_y2)
+    ...     def log_evidence_separate(self, a, b, n_a, n_b):
+    ...         return self.log_evidence(a, n_a) + self.log_evidence(b, n_b)
+    >>> model = GaussianMean()
+    >>> y = np.array([0.3, -1.2, 2.0])
+    >>> stats = model.stats_of(jnp.zeros((3, 1)), jnp.asarray(y))
+    >>> cov = model.s2 * np.eye(3) + model.t2 * np.ones((3, 3))
+    >>> exact = multivariate_normal(np.zeros(3), cov).logpdf(y)
+    >>> bool(np.isclose(model.log_evidence(stats, 3), exact))
+    True
+    """
+
+    def init(self, m: int) -> Any:
+        raise NotImplementedError
+
+    def update(self, stats: Any, phi_t: jnp.ndarray, r_t: jnp.ndarray) -> Any:
+        raise NotImplementedError
+
+    def log_evidence(self, stats: Any, n: jnp.ndarray) -> jnp.ndarray:
+        raise NotImplementedError
+
+    def merge(self, a: Any, b: Any) -> Any:
+        raise NotImplementedError
+
+    def log_evidence_separate(
+        self, a: Any, b: Any, n_a: jnp.ndarray, n_b: jnp.ndarray
+    ) -> jnp.ndarray:
+        raise NotImplementedError
+
+    @classmethod
+    def from_config(cls, table: dict[str, Any]) -> SegmentModel:
+        """Build from the model keys of a config table; the default accepts none."""
+        if table:
+            raise ConfigError(
+                f"model {cls.__name__} takes no options; unknown key(s) {sorted(table)}"
+            )
+        return cls()
+
+    # -- provided ---------------------------------------------------------------------------
+    def update_many(self, stats: Any, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
+        """Apply :meth:`update` over rows of ``phi`` ``(n, m)`` and ``reward`` ``(n,)``."""
+
+        def body(s, xs):
+            return self.update(s, *xs), None
+
+        stats, _ = jax.lax.scan(body, stats, (phi, reward))
+        return stats
+
+    def stats_of(self, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
+        """Statistics of one segment given its features ``(n, m)`` and rewards ``(n,)``."""
+        phi = jnp.asarray(phi, dtype=jnp.float64)
+        return self.update_many(self.init(phi.shape[1]), phi, jnp.asarray(reward, jnp.float64))

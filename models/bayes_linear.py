@@ -1,0 +1,255 @@
+"""Bayesian linear regression of the truncated return on the basis functions (Eqs. 12-15).
+
+Parameterisation (Normal-Inverse-Gamma prior):
+
+* noise: ``sigma^2 ~ InvGamma(v/2, u/2)``;
+* weights: ``w | sigma^2 ~ N(0, sigma^2 * lambda^-1 * I)``. The config's ``delta`` is
+  ``lambda``, the prior **precision**: ``D = lambda I`` in Eqs. 12 and 14. The paper's text calls
+  ``sigma^2 * delta`` a variance, but the value its experiments use (``delta = 1e-4``) only makes
+  sense as a precision: as a variance it pins every weight to zero and shatters a demonstration
+  into many short segments. Its right size depends on the scale of the returns (returns of -1500
+  need far larger weights than returns of -10): ``lambda`` should be small against
+  ``(typical weight)^-2`` so that the prior does not shrink the fit;
+* targets: ``R = Phi w + eps``, ``eps ~ N(0, sigma^2 I)``, where ``R_i`` is the discounted return
+  from step ``i`` truncated at the segment's current end.
+
+Integrating out ``w`` and ``sigma^2`` gives Eq. 12 in log form,
+
+    log P = -n/2 log(pi) + m/2 log(lambda) - 1/2 log|A + lambda I|
+            + v/2 log(u) - (n + v)/2 log(y + u) + log Gamma((n + v)/2) - log Gamma(v/2),
+
+with ``A = sum Phi Phi^T`` (Eq. 13), ``b = sum R_i Phi_i`` and
+``y = sum R_i^2 - b^T (A + lambda I)^-1 b`` (Eq. 14). The normaliser is
+``|D|^(1/2) = lambda^(m/2)``; the printed ``delta^m`` is a typo. This is the density of a
+multivariate Student-t with ``v`` degrees of freedom, location 0 and shape
+``(u/v)(I + lambda^-1 Phi Phi^T)``, which the tests check against scipy.
+
+The statistics carry ``P = (A + lambda I)^-1`` and ``log|A + lambda I|``, updated by the
+Sherman-Morrison formula and the matrix determinant lemma, so a step costs O(m^2), not O(m^3).
+With ``gamma = 0`` the target is the reward column itself: that is how the toolkit serves
+ordinary changepoint problems (pass the signal as the "reward").
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import jax.scipy.special as jsp
+import numpy as np
+
+from cst_bayes.errors import ConfigError
+from cst_bayes.priors import noise_prior
+from cst_bayes.segment_model import SegmentModel
+
+__all__ = ["BayesLinear", "BayesLinearStats", "WeightPosterior"]
+
+
+class BayesLinearStats(NamedTuple):
+    """Sufficient statistics of one segment (Figure 6), plus the running inverse.
+
+    Attributes:
+        A: ``(m, m)`` sum of Phi Phi^T.
+        P: ``(m, m)`` (A + lambda I)^-1, kept by rank-one updates.
+        logdet: log|A + lambda I|.
+        b: ``(m,)`` sum of R_i Phi_i with R_i truncated at the current step.
+        z: ``(m,)`` the discounted trace of features (Figure 6's z).
+        tr1: sum of gamma^(2(t-i)) (Figure 6's tr1).
+        tr2: sum of gamma^(t-i) R_i (Figure 6's tr2).
+        sum_r2: sum of R_i^2.
+    """
+
+    A: jnp.ndarray
+    P: jnp.ndarray
+    logdet: jnp.ndarray
+    b: jnp.ndarray
+    z: jnp.ndarray
+    tr1: jnp.ndarray
+    tr2: jnp.ndarray
+    sum_r2: jnp.ndarray
+
+
+class WeightPosterior(NamedTuple):
+    """Normal-Inverse-Gamma posterior of one segment's ``(w, sigma^2)``.
+
+    ``sigma^2 ~ InvGamma(shape, scale)``; ``w | sigma^2 ~ N(mean, sigma^2 * cov)``.
+    """
+
+    mean: jnp.ndarray
+    cov: jnp.ndarray
+    shape: jnp.ndarray
+    scale: jnp.ndarray
+
+
+def _check(name: str, value: Any, lo: float, hi: float = np.inf, lo_open: bool = True) -> float:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
+    if ok:
+        ok = (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        bound = f"> {lo}" if lo_open else f"in [{lo}, {hi}]"
+        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+    return float(value)
+
+
+class BayesLinear(SegmentModel):
+    """Bayesian linear regression segment model (the paper's Eq. 12).
+
+    Args:
+        delta: the weight prior precision lambda (> 0).
+        u: inverse-gamma scale parameter (> 0); see :func:`cst_bayes.noise_prior`.
+        v: inverse-gamma shape parameter (> 0).
+        gamma: discount factor in [0, 1].
+
+    >>> import jax.numpy as jnp
+    >>> model = BayesLinear(delta=1e-2, u=1.0, v=2.0, gamma=1.0)
+    >>> stats = model.stats_of(jnp.ones((4, 1)), -jnp.ones(4))
+    >>> stats.b.tolist()  # returns -4, -3, -2, -1 regressed on a constant
+    [-10.0]
+    """
+
+    def __init__(self, delta: float = 1e-4, u: float = 1.0, v: float = 1.0, gamma: float = 1.0):
+        self.delta = _check("delta", delta, 0.0)
+        self.u = _check("u", u, 0.0)
+        self.v = _check("v", v, 0.0)
+        self.gamma = _check("gamma", gamma, 0.0, 1.0, lo_open=False)
+
+    OPTIONS = ("delta", "gamma", "u", "v", "sigma2_v", "beta_v")
+
+    @classmethod
+    def from_config(cls, table: dict[str, Any]) -> BayesLinear:
+        """Build from ``delta``, ``gamma`` and exactly one of (``sigma2_v``, ``beta_v``), (u, v)."""
+        unknown = sorted(set(table) - set(cls.OPTIONS))
+        if unknown:
+            raise ConfigError(
+                f"unknown key(s) {unknown} for model 'bayes_linear'; valid: {sorted(cls.OPTIONS)}"
+            )
+        has_sb = [k for k in ("sigma2_v", "beta_v") if k in table]
+        has_uv = [k for k in ("u", "v") if k in table]
+        if has_sb and has_uv:
+            raise ConfigError(
+                f"give the noise prior either as (sigma2_v, beta_v) or as (u, v), not both "
+                f"(found {has_sb + has_uv})"
+            )
+        if has_sb:
+            if len(has_sb) != 2:
+                missing = {"sigma2_v", "beta_v"} - set(has_sb)
+                raise ConfigError(f"noise prior: {has_sb[0]} given without {missing.pop()}")
+            u, v = noise_prior(table["sigma2_v"], table["beta_v"])
+        elif has_uv:
+            if len(has_uv) != 2:
+                missing = {"u", "v"} - set(has_uv)
+                raise ConfigError(f"noise prior: {has_uv[0]} given without {missing.pop()}")
+            u, v = table["u"], table["v"]
+        else:
+            raise ConfigError("noise prior missing: give sigma2_v and beta_v (or u and v)")
+        return cls(delta=table.get("delta", 1e-4), u=u, v=v, gamma=table.get("gamma", 1.0))
+
+    def __repr__(self) -> str:
+        return f"BayesLinear(delta={self.delta}, u={self.u}, v={self.v}, gamma={self.gamma})"
+
+    # -- the protocol ------------------------------------------------------------------------
+    def init(self, m: int) -> BayesLinearStats:
+        eye = jnp.eye(m)
+        zero = jnp.zeros(())
+        return BayesLinearStats(
+            A=jnp.zeros((m, m)),
+            P=eye / self.delta,
+            logdet=jnp.asarray(m * np.log(self.delta)),
+            b=jnp.zeros(m),
+            z=jnp.zeros(m),
+            tr1=zero,
+            tr2=zero,
+            sum_r2=zero,
+        )
+
+    def update(self, stats: BayesLinearStats, phi_t: jnp.ndarray, r_t: jnp.ndarray):
+        """One step of Figure 6 plus the rank-one update of ``P`` and ``log|A + lambda I|``."""
+        g = self.gamma
+        Pphi = stats.P @ phi_t
+        denom = 1.0 + phi_t @ Pphi
+        P = stats.P - jnp.outer(Pphi, Pphi) / denom
+        P = 0.5 * (P + P.T)
+        z = g * stats.z + phi_t
+        tr1 = 1.0 + g * g * stats.tr1  # updated before use (errata 5)
+        sum_r2 = stats.sum_r2 + r_t * r_t * tr1 + 2.0 * g * r_t * stats.tr2
+        tr2 = g * stats.tr2 + r_t * tr1
+        return BayesLinearStats(
+            A=stats.A + jnp.outer(phi_t, phi_t),
+            P=P,
+            logdet=stats.logdet + jnp.log(denom),
+            b=stats.b + r_t * z,
+            z=z,
+            tr1=tr1,
+            tr2=tr2,
+            sum_r2=sum_r2,
+        )
+
+    def _log_evidence(self, m: int, logdet, y, n) -> jnp.ndarray:
+        u, v = self.u, self.v
+        y = jnp.maximum(y, 0.0)  # y >= 0 exactly; clip rounding error so log(y + u) is finite
+        return (
+            -0.5 * n * jnp.log(jnp.pi)
+            + 0.5 * m * jnp.log(self.delta)
+            - 0.5 * logdet
+            + 0.5 * v * jnp.log(u)
+            - 0.5 * (n + v) * jnp.log(y + u)
+            + jsp.gammaln(0.5 * (n + v))
+            - jsp.gammaln(0.5 * v)
+        )
+
+    def residual(self, stats: BayesLinearStats) -> jnp.ndarray:
+        """Eq. 14: ``y = sum R^2 - b^T (A + lambda I)^-1 b``."""
+        return stats.sum_r2 - stats.b @ (stats.P @ stats.b)
+
+    def log_evidence(self, stats: BayesLinearStats, n) -> jnp.ndarray:
+        """Eq. 12 in log form for a segment of ``n`` steps."""
+        return self._log_evidence(stats.A.shape[-1], stats.logdet, self.residual(stats), n)
+
+    def merge(self, a: BayesLinearStats, b: BayesLinearStats) -> BayesLinearStats:
+        """Summed statistics of two segments (Section 4); ``P`` and ``logdet`` refactorised."""
+        A = a.A + b.A
+        M = A + self.delta * jnp.eye(A.shape[-1])
+        L = jnp.linalg.cholesky(M)
+        P = jnp.linalg.inv(M)
+        zero = jnp.zeros_like(a.tr1)
+        return BayesLinearStats(
+            A=A,
+            P=0.5 * (P + P.T),
+            logdet=2.0 * jnp.sum(jnp.log(jnp.diag(L))),
+            b=a.b + b.b,
+            z=jnp.zeros_like(a.z),
+            tr1=zero,
+            tr2=zero,
+            sum_r2=a.sum_r2 + b.sum_r2,
+        )
+
+    def log_evidence_separate(self, a: BayesLinearStats, b: BayesLinearStats, n_a, n_b):
+        """Eq. 15: one noise variance, block-diagonal ``A``, stacked ``b`` (2m basis functions)."""
+        m = a.A.shape[-1] + b.A.shape[-1]
+        y = self.residual(a) + self.residual(b)
+        return self._log_evidence(m, a.logdet + b.logdet, y, n_a + n_b)
+
+    # -- oracles and posteriors --------------------------------------------------------------
+    def direct_log_evidence(self, phi: jnp.ndarray, targets: jnp.ndarray) -> jnp.ndarray:
+        """Eq. 12 recomputed from data in O(n m^2 + m^3): features ``(n, m)``, targets ``(n,)``."""
+        phi = jnp.asarray(phi, jnp.float64)
+        targets = jnp.asarray(targets, jnp.float64)
+        m = phi.shape[1]
+        M = phi.T @ phi + self.delta * jnp.eye(m)
+        bvec = phi.T @ targets
+        _, logdet = jnp.linalg.slogdet(M)
+        y = targets @ targets - bvec @ jnp.linalg.solve(M, bvec)
+        return self._log_evidence(m, logdet, y, phi.shape[0])
+
+    def weight_posterior(self, stats: BayesLinearStats, n) -> WeightPosterior:
+        """The conjugate posterior of ``(w, sigma^2)`` given one segment's statistics."""
+        return WeightPosterior(
+            mean=stats.P @ stats.b,
+            cov=stats.P,
+            shape=0.5 * (self.v + n),
+            scale=0.5 * (self.u + jnp.maximum(self.residual(stats), 0.0)),
+        )
+
+    def value_weights(self, stats: BayesLinearStats) -> jnp.ndarray:
+        """Posterior-mean weights of the value function fit (ridge least squares)."""
+        return stats.P @ stats.b
