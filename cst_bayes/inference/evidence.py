@@ -1,0 +1,155 @@
+"""Segment evidence for every candidate start, vectorised: the engine of the exact methods.
+
+At step ``t`` the exact Viterbi and the exact posterior need ``log P([s, t+1) | q)`` for every
+start ``s <= t`` and abstraction ``q`` (Eq. 12). :func:`scan_evidence` keeps one set of
+sufficient statistics per (start, abstraction), ``(T, Q)`` of them, updates them all with the new
+observation (O(T |Q| m^2) per step, O(T^2 |Q| m^2) in all) and hands the ``(T, Q)`` evidence row to
+a recursion. Infeasible segments score ``-inf``: the abstraction is not allowed at one of its steps,
+or a forced changepoint (motor switch) falls strictly inside it.
+
+All functions assume every step is valid (no ``segment_many`` padding).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cst_bayes.abstraction import SegmentationData
+
+__all__ = ["scan_evidence", "evidence_matrix", "segment_evidence_from", "segment_stats"]
+
+
+def _broadcast(stats: Any, shape: tuple[int, ...]) -> Any:
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, shape + x.shape), stats)
+
+
+def _select(mask: jnp.ndarray, new: Any, old: Any) -> Any:
+    def pick(a, b):
+        return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
+
+    return jax.tree.map(pick, new, old)
+
+
+@partial(jax.jit, static_argnames=("model", "body"))
+def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
+    """Run ``carry, out = body(carry, t, ev_t)`` for ``t = 0..T-1``.
+
+    Args:
+        model: a :class:`~cst_bayes.SegmentModel` (static: hashed by identity).
+        data: the demonstration's arrays.
+        body: ``(carry, t, ev_t) -> (carry, out)``; ``ev_t[s, q] = log P([s, t+1) | q)``,
+            ``-inf`` for ``s > t`` and infeasible segments. Must be a stable (module-level)
+            function so that the compiled scan is reused.
+        init: the initial carry.
+
+    Returns:
+        ``(carry, outs)`` as from ``lax.scan``.
+    """
+    T, Q, m = data.phi.shape
+    starts = jnp.arange(T)
+    update = jax.vmap(jax.vmap(model.update, in_axes=(0, 0, None)), in_axes=(0, None, None))
+    evidence = jax.vmap(jax.vmap(model.log_evidence, in_axes=(0, None)), in_axes=(0, 0))
+
+    def step(carry, t):
+        stats, feasible, user = carry
+        active = starts <= t
+        stats = _select(active, update(stats, data.phi[t], data.reward[t]), stats)
+        cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
+        feasible = jnp.where((starts == t)[:, None], data.allowed[t][None, :], cont)
+        ev = evidence(stats, (t + 1 - starts).astype(data.phi.dtype))
+        ev = jnp.where(active[:, None] & feasible, ev, -jnp.inf)
+        user, out = body(user, t, ev)
+        return (stats, feasible, user), out
+
+    stats0 = _broadcast(model.init(m), (T, Q))
+    feasible0 = jnp.zeros((T, Q), dtype=bool)
+    (_, _, carry), outs = jax.lax.scan(step, (stats0, feasible0, init), jnp.arange(T))
+    return carry, outs
+
+
+def _emit_row(carry, t, ev):
+    return carry, ev
+
+
+def evidence_matrix(model, data: SegmentationData) -> jnp.ndarray:
+    """``E[s, e - 1, q] = log P([s, e) | q)`` for all segments; ``(T, T, Q)``, small ``T`` only."""
+    _, rows = scan_evidence(model, data, _emit_row, jnp.zeros(()))
+    return jnp.transpose(rows, (1, 0, 2))
+
+
+@partial(jax.jit, static_argnames=("model",))
+def segment_evidence_from(model, data: SegmentationData, start) -> jnp.ndarray:
+    """``out[e - 1, q] = log P([start, e) | q)`` for every end ``e > start``; ``-inf`` before.
+
+    O(T |Q| m^2): used to extend one sampled segment without the full evidence matrix.
+    """
+    T, Q, m = data.phi.shape
+    update = jax.vmap(model.update, in_axes=(0, 0, None))
+    evidence = jax.vmap(model.log_evidence, in_axes=(0, None))
+
+    def step(carry, t):
+        stats, feasible = carry
+        on = t >= start
+        stats = _select(jnp.broadcast_to(on, (Q,)), update(stats, data.phi[t], data.reward[t]),
+                        stats)
+        cont = feasible & data.allowed[t] & ~data.forced[t]
+        feasible = jnp.where(t == start, data.allowed[t], cont)
+        ev = evidence(stats, (t + 1 - start).astype(data.phi.dtype))
+        return (stats, feasible), jnp.where(on & feasible, ev, -jnp.inf)
+
+    init = (_broadcast(model.init(m), (Q,)), jnp.zeros(Q, dtype=bool))
+    _, out = jax.lax.scan(step, init, jnp.arange(T))
+    return out
+
+
+@partial(jax.jit, static_argnames=("model", "num_segments"))
+def _segment_stats(model, phi, reward, seg_id, model_id, is_start, is_end, num_segments):
+    m = phi.shape[-1]
+    empty = model.init(m)
+
+    def step(carry, t):
+        cur, buf = carry
+        cur = _select(is_start[t], empty, cur)
+        cur = model.update(cur, phi[t, model_id[t]], reward[t])
+        k = seg_id[t]
+        buf = jax.tree.map(lambda B, c: B.at[k].set(jnp.where(is_end[t], c, B[k])), buf, cur)
+        return (cur, buf), None
+
+    buf0 = _broadcast(empty, (num_segments,))
+    (_, buf), _ = jax.lax.scan(step, (empty, buf0), jnp.arange(phi.shape[0]))
+    return buf
+
+
+def segment_stats(
+    model, phi: jnp.ndarray, reward: jnp.ndarray, segments: Sequence[tuple[int, int, int]]
+) -> list[Any]:
+    """Sufficient statistics of every segment ``(start, end, q)``, in one scan over the features.
+
+    Args:
+        model: the segment model.
+        phi: ``(T, Q, m)`` features (the segmentation or the merge library's).
+        reward: ``(T,)`` rewards.
+        segments: ``[(start, end, q), ...]`` tiling ``0..T-1`` in order.
+
+    Returns:
+        One statistics pytree (NumPy arrays) per segment.
+    """
+    T = phi.shape[0]
+    seg_id = np.zeros(T, np.int32)
+    model_id = np.zeros(T, np.int32)
+    is_start = np.zeros(T, bool)
+    is_end = np.zeros(T, bool)
+    for k, (s, e, q) in enumerate(segments):
+        seg_id[s:e], model_id[s:e] = k, q
+        is_start[s], is_end[e - 1] = True, True
+    buf = _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
+                         jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end),
+                         len(segments))
+    buf = jax.tree.map(np.asarray, buf)
+    return [jax.tree.map(lambda x, k=k: x[k], buf) for k in range(len(segments))]
