@@ -1,0 +1,73 @@
+"""A third-party plugin package, as someone outside the project would write it.
+
+It is not installed: the test puts ``tests/plugins`` on ``sys.path``, where the
+``cst_thirdparty-0.1.dist-info/entry_points.txt`` registers both classes.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from cst_bayes import Abstraction, ConfigError, SegmentModel
+
+
+class Radial(Abstraction):
+    """Gaussian bumps over the first state variable, plus a constant."""
+
+    def __init__(self, name, columns, motor=None, centres=(0.0, 1.0), width=1.0):
+        super().__init__(name, columns, motor)
+        if width <= 0:
+            raise ConfigError(f"abstraction {name!r}: 'width' must be > 0, got {width!r}")
+        self.centres = tuple(float(c) for c in centres)
+        self.width = float(width)
+
+    @property
+    def num_features(self):
+        return len(self.centres) + 1
+
+    def features(self, states):
+        d = states[:, :1] - jnp.asarray(self.centres)[None, :]
+        return jnp.concatenate([jnp.ones_like(d[:, :1]), jnp.exp(-0.5 * (d / self.width) ** 2)],
+                               axis=1)
+
+
+class GaussStats(NamedTuple):
+    A: jnp.ndarray
+    b: jnp.ndarray
+    yy: jnp.ndarray
+
+
+class KnownNoiseRegression(SegmentModel):
+    """y = Phi w + N(0, s2), w ~ N(0, t2 I), regressing the reward signal (gamma = 0)."""
+
+    def __init__(self, s2=1.0, t2=10.0):
+        self.s2, self.t2 = float(s2), float(t2)
+
+    @classmethod
+    def from_config(cls, table):
+        bad = sorted(set(table) - {"s2", "t2"})
+        if bad:
+            raise ConfigError(f"unknown key(s) {bad} for KnownNoiseRegression; valid: ['s2', 't2']")
+        return cls(**table)
+
+    def init(self, m):
+        return GaussStats(jnp.zeros((m, m)), jnp.zeros(m), jnp.zeros(()))
+
+    def update(self, stats, phi_t, r_t):
+        return GaussStats(stats.A + jnp.outer(phi_t, phi_t), stats.b + r_t * phi_t,
+                          stats.yy + r_t**2)
+
+    def log_evidence(self, stats, n):
+        m = stats.A.shape[-1]
+        ratio = self.s2 / self.t2
+        M = stats.A + ratio * jnp.eye(m)
+        _, logdet = jnp.linalg.slogdet(M)
+        quad = stats.yy - stats.b @ jnp.linalg.solve(M, stats.b)
+        return -0.5 * (n * jnp.log(2 * jnp.pi * self.s2) + logdet - m * jnp.log(ratio)
+                       + quad / self.s2)
+
+    def merge(self, a, b):
+        return GaussStats(a.A + b.A, a.b + b.b, a.yy + b.yy)
+
+    def log_evidence_separate(self, a, b, n_a, n_b):
+        return self.log_evidence(a, n_a) + self.log_evidence(b, n_b)
