@@ -1,0 +1,107 @@
+"""Exact offline Viterbi: the MAP segmentation by the recursion of Eqs. 10-11, with no pruning.
+
+The online detector (Figure 4) keeps at most ``N`` candidate changepoints; this module keeps all
+of them, so it returns the exact maximiser of ``log_map`` (the convention of
+:mod:`cst_bayes.inference.score`, without Figure 4's extra initial ``1/|Q|``). It costs
+``O(T^2 |Q|)`` evidence evaluations, vectorised over the candidate starts: one ``lax.scan`` over
+the steps, each step updating the sufficient statistics of every (start, abstraction) pair at
+once (:func:`cst_bayes.inference.evidence.scan_evidence`).
+
+Recursion, in log space. ``MAP[s]`` is the best log joint probability of the steps ``[0, s)``
+with a changepoint at ``s`` (``MAP[0] = 0``), including the length prior of the segment that
+ends at ``s`` and the alignment bias ``log_bias[s]``. With ``ev_t[s, q] = log P([s, t+1) | q)``
+(Eq. 12; ``-inf`` when infeasible under the motor rule),
+
+    MAP[t+1] = max_{s <= t, q} MAP[s] + ev_t[s, q] - log|Q| + log g(t+1-s)  + log_bias[t+1]
+    log_map  = max_{s, q}      MAP[s] + ev_{T-1}[s, q] - log|Q| + log(1 - G(T-s-1))
+
+The first line is Eq. 11 applied to Eq. 10 (``P_t(j, q) g / (1 - G)``). Because ``g`` is
+geometric, ``log g(n)`` and ``log(1 - G(n - 1))`` differ by the constant ``log p``, so the
+argmax of the first line at ``t = T-1`` is also the argmax of the second: one back-pointer per
+step, ``best_pos[t], best_model[t]`` = the start and abstraction of the last segment of the best
+path through ``[0, t+1)``, serves both the intermediate and the final decision.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.evidence import scan_evidence
+from cst_bayes.inference.result import MapSegmentation, backtrack
+from cst_bayes.inference.score import log_g, log_survival
+
+__all__ = ["viterbi_tables", "segment"]
+
+
+@partial(jax.jit, static_argnames=("model", "p"))
+def viterbi_tables(data: SegmentationData, model, p: float):
+    """Run the exact recursion over every step.
+
+    Args:
+        data: the demonstration's arrays (``valid`` may mark trailing padding).
+        model: a :class:`~cst_bayes.SegmentModel` (static: hashed by identity).
+        p: the geometric changepoint probability ``1/k`` (static).
+
+    Returns:
+        ``(map_values, best_pos, best_model, final)``: ``map_values[t]`` is ``MAP[t]`` above
+        (``map_values[0] = 0``); ``best_pos[t]``, ``best_model[t]`` the back-pointers of step
+        ``t``; ``final[t]`` the log MAP value of the whole demonstration if it ended after step
+        ``t`` (so ``final[T_valid - 1]`` is ``log_map``).
+    """
+    T, Q = data.phi.shape[:2]
+    log_q = jnp.log(Q)
+    starts = jnp.arange(T)
+    # log_bias of a changepoint at t+1, for t = 0..T-1 (nothing after the last step).
+    bias_next = jnp.concatenate([data.log_bias[1:], jnp.zeros(1)])
+
+    def body(map_values, t, ev_t):
+        n = (t + 1 - starts)[:, None]  # length of [s, t+1)
+        base = map_values[:T, None] + ev_t - log_q  # (T, Q)
+        cont = jnp.where(starts[:, None] <= t, base + log_g(n, p), -jnp.inf)
+        flat = jnp.argmax(cont.reshape(-1))
+        best_s, best_q = flat // Q, flat % Q
+        new_map = cont.reshape(-1)[flat] + bias_next[t]
+        final = jnp.max(jnp.where(starts[:, None] <= t, base + log_survival(n, p), -jnp.inf))
+        map_values = map_values.at[t + 1].set(new_map)
+        return map_values, (best_s.astype(jnp.int32), best_q.astype(jnp.int32), final)
+
+    init = jnp.full(T + 1, -jnp.inf).at[0].set(0.0)
+    map_values, (best_pos, best_model, final) = scan_evidence(model, data, body, init)
+    return map_values, best_pos, best_model, final
+
+
+def segment(data: SegmentationData, model, p: float) -> MapSegmentation:
+    """Exact MAP segmentation of one demonstration (the offline Viterbi).
+
+    Args:
+        data: from :meth:`~cst_bayes.AbstractionLibrary.prepare`; its ``log_bias`` is added to
+            the log probability of a changepoint at each step.
+        model: the segment model.
+        p: ``1/k``.
+
+    Returns:
+        A :class:`~cst_bayes.inference.result.MapSegmentation` (decode it with
+        :func:`~cst_bayes.inference.result.decode`). ``log_map`` is ``-inf`` when no
+        segmentation is feasible.
+
+    Example: a signal whose mean jumps at step 5 (gamma = 0 regresses the signal itself).
+
+    >>> import jax.numpy as jnp, numpy as np
+    >>> from cst_bayes.abstraction import SegmentationData
+    >>> from cst_bayes.inference.result import decode
+    >>> from models.bayes_linear import BayesLinear
+    >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
+    >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
+    ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
+    >>> result = segment(data, BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), p=0.1)
+    >>> decode(result)
+    [(0, 5, 0), (5, 10, 0)]
+    """
+    _, best_pos, best_model, final = viterbi_tables(data, model, float(p))
+    T_valid = jnp.sum(data.valid).astype(jnp.int32)
+    starts, models, num = backtrack(best_pos, best_model, T_valid)
+    return MapSegmentation(final[T_valid - 1], starts, models, num, T_valid)
