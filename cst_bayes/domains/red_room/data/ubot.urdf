@@ -12,9 +12,9 @@
 
   <link name="chassis">
     <inertial>
-      <origin xyz="0 0 0.02"/>
-      <mass value="8.0"/>
-      <inertia ixx="0.07" ixy="0" ixz="0" iyy="0.09" iyz="0" izz="0.14"/>
+      <origin xyz="0 0 0"/>
+      <mass value="14.0"/>
+      <inertia ixx="0.12" ixy="0" ixz="0" iyy="0.15" iyz="0" izz="0.24"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.02"/>
@@ -54,25 +54,25 @@
   </joint>
 
   <link name="front_caster">
-    <contact><lateral_friction value="0.0"/><rolling_friction value="0.0"/></contact>
+    <contact><lateral_friction value="0.05"/><rolling_friction value="0.0"/></contact>
     <inertial><mass value="0.1"/>
       <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial>
     <visual><geometry><sphere radius="0.03"/></geometry><material name="dark"/></visual>
     <collision><geometry><sphere radius="0.03"/></geometry></collision>
   </link>
   <joint name="front_caster_joint" type="fixed">
-    <parent link="chassis"/><child link="front_caster"/><origin xyz="0.13 0 -0.05"/>
+    <parent link="chassis"/><child link="front_caster"/><origin xyz="0.15 0 -0.05"/>
   </joint>
 
   <link name="rear_caster">
-    <contact><lateral_friction value="0.0"/><rolling_friction value="0.0"/></contact>
+    <contact><lateral_friction value="0.05"/><rolling_friction value="0.0"/></contact>
     <inertial><mass value="0.1"/>
       <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0001"/></inertial>
     <visual><geometry><sphere radius="0.03"/></geometry><material name="dark"/></visual>
     <collision><geometry><sphere radius="0.03"/></geometry></collision>
   </link>
   <joint name="rear_caster_joint" type="fixed">
-    <parent link="chassis"/><child link="rear_caster"/><origin xyz="-0.13 0 -0.05"/>
+    <parent link="chassis"/><child link="rear_caster"/><origin xyz="-0.15 0 -0.05"/>
   </joint>
 
   <link name="torso">
@@ -102,8 +102,8 @@
   <link name="upper_arm">
     <inertial><origin xyz="0.07 0 0"/><mass value="0.4"/>
       <inertia ixx="0.0003" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial>
-    <visual><origin xyz="0.07 0 0" rpy="0 1.5708 0"/>
-      <geometry><cylinder radius="0.022" length="0.14"/></geometry><material name="grey"/></visual>
+    <visual><origin xyz="0.04 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.022" length="0.08"/></geometry><material name="grey"/></visual>
   </link>
   <joint name="shoulder_pitch" type="revolute">
     <parent link="shoulder"/><child link="upper_arm"/>
@@ -122,7 +122,7 @@
   </link>
   <joint name="arm_extension" type="prismatic">
     <parent link="upper_arm"/><child link="hand"/>
-    <origin xyz="0.14 0 0"/><axis xyz="1 0 0"/>
-    <limit lower="0.0" upper="0.30" effort="80" velocity="0.5"/>
+    <origin xyz="0.08 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0.0" upper="0.40" effort="80" velocity="0.5"/>
   </joint>
 </robot>

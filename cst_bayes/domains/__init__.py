@@ -1,0 +1,1 @@
+"""Simulated domains for CST."""

@@ -1,0 +1,1 @@
+"""Red Room (test stub)."""

@@ -1,0 +1,358 @@
+"""The robot's innate closed-loop controllers (Section 7 of the paper).
+
+Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases:
+
+1. ``align``: retract the arm, turn toward and drive to the object's pre-approach point on its
+   normal (via the doorway's axis when the path crosses the east wall), then turn to face the
+   object. Skipped when the robot already stands on the normal, inside the pre-approach
+   point, facing the object (e.g. the switch right after driving through the entrance).
+2. ``approach`` (``through`` for the entrance): drive straight in, steering at the object,
+   to arm's reach (for the entrance: until the robot stands inside the compartment).
+
+While a navigation controller runs, the head fixates its target (``sim.gaze``); while a hand
+controller runs, the head fixates the object the robot is at.
+
+Hand controllers act on the object the robot is at: ``hand_extend`` moves the hand from
+wherever it is to the extended pose in front of the object; ``hand_forward``, ``hand_down``,
+``hand_up``, ``hand_left`` and ``hand_right`` move it 14 cm that way, stopping early when the
+touch sensor reports contact and the hand stalls. Pressing the button or the switch is
+``hand_extend`` then ``hand_forward``; pulling the handle is ``hand_extend`` then ``hand_down``.
+
+Every controller is a generator of :class:`Command` that returns whether it succeeded; it
+reads the robot's pose from the simulator (perfect localisation) and fails on a timeout, when
+its target is not visible, or when the base is blocked (commanded forwards, not moving).
+Controllers run at the 8 Hz control rate. Speeds: 7 cm/s forwards, 0.3 rad/s turning,
+5 cm/s hand extension, 3.5 cm/s hand motion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cst_bayes.domains.red_room.robot import EXTENDED, RETRACTED
+from cst_bayes.domains.red_room.room import DOOR_Y, OBJECT_SPECS, OBJECTS, ROOM_X, WALL_T
+from cst_bayes.domains.red_room.sensing import wrap
+
+if TYPE_CHECKING:
+    from cst_bayes.domains.red_room.sim import RedRoom
+
+__all__ = [
+    "Command", "ControllerResult", "CONTROLLERS", "HAND_PRIMITIVES", "HAND_LABELS",
+    "run_controller", "controller_factory", "V_NAV", "W_NAV", "EXTEND_SPEED", "HAND_SPEED",
+]
+
+V_NAV = 6.0
+"""Cruise speed of the navigation controllers (cm/s)."""
+W_NAV = 0.25
+"""Largest turn rate of the navigation controllers (rad/s)."""
+EXTEND_SPEED = 5.0
+"""Hand speed while extending the arm (cm/s)."""
+HAND_SPEED = 3.5
+"""Hand speed of the directional hand controllers (cm/s)."""
+HAND_TRAVEL = 14.0
+"""Travel of the directional hand controllers (cm)."""
+DT = 1.0 / 8
+HAND_PRIMITIVES: dict[str, tuple[float, float, float]] = {
+    "forward": (1.0, 0.0, 0.0), "down": (0.0, 0.0, -1.0), "up": (0.0, 0.0, 1.0),
+    "left": (0.0, 1.0, 0.0), "right": (0.0, -1.0, 0.0),
+}
+"""Directional hand controllers: unit direction in the robot frame."""
+HAND_LABELS = {"extend": "extend", "forward": "push", "down": "pull", "up": "raise",
+               "left": "left", "right": "right"}
+"""Label of each hand controller in the ``controller`` column (``hand_{object}:{label}``)."""
+CONTROLLERS: tuple[str, ...] = (*(f"navigate_{o}" for o in OBJECTS), "hand_extend",
+                                *(f"hand_{d}" for d in HAND_PRIMITIVES))
+"""Every innate controller's name."""
+
+_MID = 0.5 * (DOOR_Y[0] + DOOR_Y[1])
+DOOR_ROOM_POINT = np.array([ROOM_X - 0.30, _MID])
+"""Waypoint on the doorway's axis, in the room (m)."""
+DOOR_COMPARTMENT_POINT = np.array([ROOM_X + WALL_T + 0.22, _MID])
+"""Waypoint on the doorway's axis, in the compartment (m)."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """One control step of a controller.
+
+    Attributes:
+        mode: "torso" or "hand".
+        action: (v cm/s, w rad/s) or (dx, dy, dz) cm/s.
+        label: the ``controller`` column value, e.g. "navigate_button:align".
+        arm_goal: torso mode: background arm goal (base frame, m), e.g. the retracted pose.
+    """
+
+    mode: str
+    action: tuple[float, ...]
+    label: str
+    arm_goal: np.ndarray | None = None
+
+
+@dataclass
+class ControllerResult:
+    """Outcome of one controller execution.
+
+    Attributes:
+        name: the controller.
+        success: whether it reached its goal.
+        reason: "ok", "not visible", "timeout", "blocked", "not applicable" or "contact".
+        steps: control steps taken (1/8 s each).
+        sim_seconds: simulated seconds taken.
+        phases: the phase labels, in order of appearance.
+    """
+
+    name: str
+    success: bool
+    reason: str
+    steps: int
+    sim_seconds: float
+    phases: list[str] = field(default_factory=list)
+
+
+class _Fail(Exception):
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
+
+
+Gen = Generator[Command, None, str]
+
+
+def _pose_m(sim: RedRoom) -> tuple[np.ndarray, float]:
+    x, y, th = sim.robot.pose()
+    return np.array([x, y]), th
+
+
+def _torso(v: float, w: float, label: str) -> Command:
+    return Command("torso", (float(v), float(w)), label, RETRACTED)
+
+
+class _Watchdog:
+    """Fails a phase on timeout, or when the base is commanded forwards but does not move."""
+
+    def __init__(self, sim: RedRoom, timeout: float, window: int = 16) -> None:
+        self.sim, self.deadline, self.window = sim, sim.t + timeout, window
+        self.history: list[tuple[np.ndarray, float]] = []
+
+    def check(self, v: float) -> None:
+        if self.sim.t > self.deadline:
+            raise _Fail("timeout")
+        pos, _ = _pose_m(self.sim)
+        self.history.append((pos, v))
+        if len(self.history) > self.window:
+            self.history.pop(0)
+            moved = float(np.linalg.norm(self.history[-1][0] - self.history[0][0]))
+            if all(abs(c) >= 1.0 for _, c in self.history) and moved < 0.01:
+                raise _Fail("blocked")
+
+
+def _turn_to(sim: RedRoom, heading: float, label: str, dog: _Watchdog,
+             tol: float = 0.01) -> Generator[Command, None, None]:
+    while True:
+        _, th = _pose_m(sim)
+        e = float(wrap(heading - th))
+        if abs(e) < tol:
+            return
+        w = float(np.sign(e) * min(W_NAV, max(0.05, 1.5 * abs(e))))
+        dog.check(0.0)
+        yield _torso(0.0, w, label)
+
+
+def _go_to(sim: RedRoom, target: np.ndarray, label: str, dog: _Watchdog,
+           final: bool) -> Generator[Command, None, None]:
+    """Turn toward ``target`` (m), then drive to it with heading feedback."""
+    turning = True
+    tol = 0.015 if final else 0.04
+    while True:
+        pos, th = _pose_m(sim)
+        d = target - pos
+        dist = float(np.hypot(*d))
+        e = float(wrap(np.arctan2(d[1], d[0]) - th))
+        if dist < tol or (dist < 0.05 and abs(e) > np.pi / 2):
+            return
+        if turning and abs(e) < 0.05:
+            turning = False
+        elif not turning and abs(e) > 0.35:
+            turning = True
+        if turning:
+            w = float(np.sign(e) * min(W_NAV, max(0.05, 1.5 * abs(e))))
+            dog.check(0.0)
+            yield _torso(0.0, w, label)
+        else:
+            v = V_NAV if not final else min(V_NAV, max(1.5, 80.0 * dist))
+            v *= max(np.cos(e), 0.0)
+            w = float(np.clip(2.0 * e, -W_NAV, W_NAV))
+            dog.check(v)
+            yield _torso(v, w, label)
+
+
+def _side(xy: np.ndarray) -> str:
+    return "compartment" if xy[0] > ROOM_X + WALL_T / 2 else "room"
+
+
+def _waypoints(pos: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+    """Waypoints to ``goal``: straight, or along the doorway's axis when crossing the wall."""
+    if _side(pos) == _side(goal):
+        return [goal]
+    near, far = ((DOOR_ROOM_POINT, DOOR_COMPARTMENT_POINT) if _side(pos) == "room"
+                 else (DOOR_COMPARTMENT_POINT, DOOR_ROOM_POINT))
+    pts = []
+    if np.hypot(*(near - pos)) >= 0.08:
+        pts.append(near)
+    if np.hypot(*(far - goal)) >= 0.08:
+        pts.append(far)
+    return [*pts, goal]
+
+
+def _aligned(sim: RedRoom, obj: str) -> bool:
+    spec = OBJECT_SPECS[obj]
+    pos, th = _pose_m(sim)
+    rel = pos - np.asarray(spec.marker[:2])
+    n = np.asarray(spec.normal)
+    along = float(rel @ n)
+    lateral = float(abs(rel[0] * n[1] - rel[1] * n[0]))
+    return (lateral < 0.04 and spec.reach + 0.02 < along < spec.pre + 0.05
+            and abs(float(wrap(th - spec.facing))) < 0.1)
+
+
+def navigate(sim: RedRoom, obj: str) -> Gen:
+    """Navigate to ``obj``: align with its normal, then approach (or drive through) it."""
+    spec = OBJECT_SPECS[obj]
+    if obj not in sim.visible_objects():
+        raise _Fail("not visible")
+    sim.gaze = obj
+    align = f"navigate_{obj}:align"
+    if not _aligned(sim, obj):
+        dog = _Watchdog(sim, 150.0)
+        pos, _ = _pose_m(sim)
+        pts = _waypoints(pos, spec.pre_xy)
+        for i, pt in enumerate(pts):
+            yield from _go_to(sim, pt, align, dog, final=i == len(pts) - 1)
+        yield from _turn_to(sim, spec.facing, align, dog)
+    label = f"navigate_{obj}:{'through' if obj == 'entrance' else 'approach'}"
+    dog = _Watchdog(sim, 60.0)
+    marker = np.asarray(spec.marker[:2])
+    n = np.asarray(spec.normal)
+    aim = marker
+    while True:
+        pos, th = _pose_m(sim)
+        remaining = float((pos - marker) @ n) - spec.reach
+        if remaining <= 0.003:
+            break
+        d = aim - pos
+        e = float(wrap(np.arctan2(d[1], d[0]) - th))
+        v = min(V_NAV, max(1.5, 80.0 * remaining))
+        w = float(np.clip(1.5 * e, -W_NAV, W_NAV))
+        dog.check(v)
+        yield _torso(v, w, label)
+    return "ok"
+
+
+def _hand_label(sim: RedRoom, prim: str) -> str:
+    return f"hand_{sim.location()}:{HAND_LABELS[prim]}"
+
+
+def extend(sim: RedRoom) -> Gen:
+    """Move the hand in a straight line to the extended pose, then let it settle."""
+    if sim.touchable_here() is None:
+        raise _Fail("not applicable")
+    sim.gaze = sim.touchable_here()
+    label = _hand_label(sim, "extend")
+    deadline = sim.t + 15.0
+    while True:
+        d = (EXTENDED - sim.robot.hand_target) * 100
+        n = float(np.linalg.norm(d))
+        if n < 1e-3:
+            break
+        speed = min(EXTEND_SPEED, n / DT)
+        if sim.t > deadline:
+            raise _Fail("timeout")
+        yield Command("hand", tuple(float(c) for c in d / n * speed), label)
+    settle = sim.t + 2.0
+    while np.linalg.norm(sim.robot.hand_local() - EXTENDED) > 0.01:
+        if sim.t > settle:
+            raise _Fail("blocked")
+        yield Command("hand", (0.0, 0.0, 0.0), label)
+    return "ok"
+
+
+def move_hand(sim: RedRoom, prim: str) -> Gen:
+    """Move the hand 14 cm in direction ``prim`` (robot frame), or until it touches and stalls."""
+    if sim.touchable_here() is None:
+        raise _Fail("not applicable")
+    sim.gaze = sim.touchable_here()
+    label = _hand_label(sim, prim)
+    direction = np.asarray(HAND_PRIMITIVES[prim])
+    travelled = 0.0
+    reason = "ok"
+    while travelled < HAND_TRAVEL - 1e-9:
+        lag = float(np.linalg.norm(sim.robot.hand_target - sim.robot.hand_local()))
+        if lag > 0.012 and sim.robot.touching(sim.room):
+            reason = "contact"
+            break
+        step = min(HAND_SPEED * DT, HAND_TRAVEL - travelled)
+        travelled += step
+        yield Command("hand", tuple(float(c) for c in direction * step / DT), label)
+    # relax: hold the hand where it is instead of pressing on
+    sim.robot.set_hand_target(sim.robot.hand_local())
+    return reason
+
+
+def controller_factory(name: str) -> Callable[[RedRoom], Gen]:
+    """The generator function of a controller, by name."""
+    if name.startswith("navigate_") and name[len("navigate_"):] in OBJECTS:
+        obj = name[len("navigate_"):]
+        return lambda sim: navigate(sim, obj)
+    if name == "hand_extend":
+        return extend
+    if name.startswith("hand_") and name[len("hand_"):] in HAND_PRIMITIVES:
+        prim = name[len("hand_"):]
+        return lambda sim: move_hand(sim, prim)
+    raise KeyError(f"unknown controller {name!r}; known: {CONTROLLERS}")
+
+
+def run_controller(sim: RedRoom, name: str, until_phase: str | None = None,
+                   record: bool = True) -> ControllerResult:
+    """Run controller ``name`` on ``sim`` from the current state.
+
+    Args:
+        sim: the simulator.
+        name: controller name (see :data:`CONTROLLERS`).
+        until_phase: stop when this phase (the part after ":" in the label, e.g. "align")
+            ends, without running the rest.
+        record: whether the steps are logged (when ``sim.recording`` is on).
+
+    Returns:
+        The :class:`ControllerResult`.
+    """
+    gen = controller_factory(name)(sim)
+    t0, s0 = sim.t, sim.steps
+    phases: list[str] = []
+    was_recording = sim.recording
+    sim.recording = was_recording and record
+    success, reason = False, "ok"
+    try:
+        while True:
+            try:
+                cmd = next(gen)
+            except StopIteration as stop:
+                success, reason = True, stop.value or "ok"
+                break
+            if not phases or phases[-1] != cmd.label:
+                if until_phase is not None and phases and phases[-1].endswith(f":{until_phase}"):
+                    gen.close()
+                    success = True
+                    break
+                phases.append(cmd.label)
+            sim.step(cmd.mode, cmd.action, cmd.label, cmd.arm_goal)
+    except _Fail as fail:
+        success, reason = False, fail.reason
+    finally:
+        sim.recording = was_recording
+        if success or reason != "not visible":
+            sim.robot.drive(0.0, 0.0)
+    return ControllerResult(name, success, reason, sim.steps - s0, sim.t - t0, phases)
