@@ -22,7 +22,8 @@ import numpy as np
 
 from cst_bayes.abstraction import SegmentationData
 
-__all__ = ["scan_evidence", "evidence_matrix", "segment_evidence_from", "segment_stats"]
+__all__ = ["scan_evidence", "evidence_matrix", "segment_evidence_from", "segment_stats",
+           "stacked_segment_stats", "stacked_log_evidence"]
 
 
 def _broadcast(stats: Any, shape: tuple[int, ...]) -> Any:
@@ -126,6 +127,29 @@ def _segment_stats(model, phi, reward, seg_id, model_id, is_start, is_end, num_s
     return buf
 
 
+def stacked_segment_stats(
+    model, phi: jnp.ndarray, reward: jnp.ndarray, segments: Sequence[tuple[int, int, int]]
+) -> Any:
+    """Like :func:`segment_stats`, but one pytree whose leaves have a leading segment axis."""
+    T = phi.shape[0]
+    seg_id = np.zeros(T, np.int32)
+    model_id = np.zeros(T, np.int32)
+    is_start = np.zeros(T, bool)
+    is_end = np.zeros(T, bool)
+    for k, (s, e, q) in enumerate(segments):
+        seg_id[s:e], model_id[s:e] = k, q
+        is_start[s], is_end[e - 1] = True, True
+    return _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
+                          jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end),
+                          len(segments))
+
+
+@partial(jax.jit, static_argnames=("model",))
+def stacked_log_evidence(model, stats: Any, n: jnp.ndarray) -> jnp.ndarray:
+    """``log_evidence`` of stacked statistics (leading segment axis) with lengths ``n``."""
+    return jax.vmap(model.log_evidence)(stats, n)
+
+
 def segment_stats(
     model, phi: jnp.ndarray, reward: jnp.ndarray, segments: Sequence[tuple[int, int, int]]
 ) -> list[Any]:
@@ -140,16 +164,5 @@ def segment_stats(
     Returns:
         One statistics pytree (NumPy arrays) per segment.
     """
-    T = phi.shape[0]
-    seg_id = np.zeros(T, np.int32)
-    model_id = np.zeros(T, np.int32)
-    is_start = np.zeros(T, bool)
-    is_end = np.zeros(T, bool)
-    for k, (s, e, q) in enumerate(segments):
-        seg_id[s:e], model_id[s:e] = k, q
-        is_start[s], is_end[e - 1] = True, True
-    buf = _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
-                         jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end),
-                         len(segments))
-    buf = jax.tree.map(np.asarray, buf)
+    buf = jax.tree.map(np.asarray, stacked_segment_stats(model, phi, reward, segments))
     return [jax.tree.map(lambda x, k=k: x[k], buf) for k in range(len(segments))]

@@ -63,13 +63,17 @@ def segmentation_log_map(
     forced = np.flatnonzero(np.asarray(data.forced)[:T])
     if not set(forced.tolist()) <= set(starts):
         return -np.inf
+    if any(not allowed[s:e, q].all() for s, e, q in segments):
+        return -np.inf
+    from cst_bayes.inference.evidence import stacked_log_evidence, stacked_segment_stats
+
+    stats = stacked_segment_stats(model, data.phi[:T], data.reward[:T], segments)
+    lengths = jnp.asarray([e - s for s, e, _ in segments], dtype=data.phi.dtype)
+    evidence = np.asarray(stacked_log_evidence(model, stats, lengths))
     total = 0.0
-    for i, (s, e, q) in enumerate(segments):
-        if not allowed[s:e, q].all():
-            return -np.inf
+    for i, (s, e, _) in enumerate(segments):
         n = e - s
-        stats = model.stats_of(data.phi[s:e, q], data.reward[s:e])
-        total += float(model.log_evidence(stats, n)) - np.log(Q)
+        total += float(evidence[i]) - np.log(Q)
         if i + 1 < len(segments):
             total += float(log_g(n, p)) + float(data.log_bias[e])
         else:
