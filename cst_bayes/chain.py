@@ -139,6 +139,12 @@ class SkillChain:
                    log_map=float(d["log_map"]), method=d["method"], config=d.get("config"),
                    demo=d.get("demo"))
 
+    def plot(self, demo, library=None, ax=None):
+        """Return curve, features, changepoints and skills (the paper's Figures 5 and 15)."""
+        from cst_bayes.plotting import plot_chain
+
+        return plot_chain(self, demo, library, ax=ax)
+
     @classmethod
     def from_labels(cls, starts: Sequence[int], labels: Sequence[str], T: int, **kw) -> SkillChain:
         """A chain with no statistics from changepoint starts and labels (for tests, plots)."""
