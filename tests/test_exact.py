@@ -85,7 +85,7 @@ def test_exact_equals_brute_force(gamma):
     data = _data(T=10, seed=int(gamma * 10))
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=gamma)
     p = 0.2
-    result = exact.segment(data, model, p)
+    result = exact.segment(model, data, p)
     want, want_segs = _brute_force(data, model, p)
     assert decode(result) == want_segs
     assert float(result.log_map) == pytest.approx(want, abs=1e-9, rel=0)
@@ -103,13 +103,13 @@ def test_motor_rule_forced_and_allowed():
     data = _data(T=T, seed=5, forced=forced, allowed=allowed)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=1.0)
     p = 0.05  # long expected segments: without the rule the MAP would not cut at 4
-    segs = decode(exact.segment(data, model, p))
+    segs = decode(exact.segment(model, data, p))
     assert 4 in [s for s, _, _ in segs]
     for s, e, q in segs:
         assert np.asarray(allowed)[s:e, q].all()
     want, want_segs = _brute_force(data, model, p)
     assert segs == want_segs
-    assert float(exact.segment(data, model, p).log_map) == pytest.approx(want, abs=1e-9)
+    assert float(exact.segment(model, data, p).log_map) == pytest.approx(want, abs=1e-9)
 
 
 def test_log_bias_moves_changepoints():
@@ -117,12 +117,12 @@ def test_log_bias_moves_changepoints():
     data = _data(T=T, seed=7)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
     p = 0.1
-    plain = [s for s, _, _ in decode(exact.segment(data, model, p))[1:]]
+    plain = [s for s, _, _ in decode(exact.segment(model, data, p))[1:]]
     target = next(t for t in range(2, T - 1) if t not in plain)
     bias = np.full(T, -5.0)
     bias[target] = 5.0
     biased_data = data._replace(log_bias=jnp.asarray(bias))
-    biased = exact.segment(biased_data, model, p)
+    biased = exact.segment(model, biased_data, p)
     assert target in [s for s, _, _ in decode(biased)[1:]]
     want, want_segs = _brute_force(biased_data, model, p)
     assert decode(biased) == want_segs
@@ -133,7 +133,7 @@ def test_infeasible_everywhere_is_minus_inf():
     allowed = np.ones((6, 2), bool)
     allowed[3] = False  # no abstraction may explain step 3
     data = _data(T=6, allowed=allowed)
-    result = exact.segment(data, BayesLinear(delta=0.1, u=1.0, v=2.0), 0.2)
+    result = exact.segment(BayesLinear(delta=0.1, u=1.0, v=2.0), data, 0.2)
     assert float(result.log_map) == -np.inf
 
 
@@ -143,7 +143,7 @@ def test_padding_is_ignored():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=1.0)
     short = SegmentationData(*(x[:9] for x in data))
     padded = data._replace(valid=jnp.arange(12) < 9)
-    a, b = exact.segment(short, model, 0.2), exact.segment(padded, model, 0.2)
+    a, b = exact.segment(model, short, 0.2), exact.segment(model, padded, 0.2)
     assert decode(a) == decode(b)
     assert int(b.num_steps) == 9
     assert float(a.log_map) == pytest.approx(float(b.log_map), abs=1e-9)
@@ -168,7 +168,7 @@ def test_longer_demonstration_against_dynamic_programme():
         best[e] = np.max(best[:e, None] + ev[:e, e] + ((n - 1) * np.log1p(-p) + np.log(p))[:, None])
     n = T - np.arange(T)
     want = np.max(best[:T, None] + ev[:, T] + ((n - 1) * np.log1p(-p))[:, None])
-    result = exact.segment(data, model, p)
+    result = exact.segment(model, data, p)
     assert float(result.log_map) == pytest.approx(want, abs=1e-8, rel=1e-12)
     segs = decode(result)
     assert segmentation_log_map(data, model, p, segs) == pytest.approx(want, abs=1e-8, rel=1e-12)

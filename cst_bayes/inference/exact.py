@@ -38,12 +38,12 @@ __all__ = ["viterbi_tables", "segment"]
 
 
 @partial(jax.jit, static_argnames=("model", "p"))
-def viterbi_tables(data: SegmentationData, model, p: float):
+def viterbi_tables(model, data: SegmentationData, p: float):
     """Run the exact recursion over every step.
 
     Args:
-        data: the demonstration's arrays (``valid`` may mark trailing padding).
         model: a :class:`~cst_bayes.SegmentModel` (static: hashed by identity).
+        data: the demonstration's arrays (``valid`` may mark trailing padding).
         p: the geometric changepoint probability ``1/k`` (static).
 
     Returns:
@@ -74,13 +74,14 @@ def viterbi_tables(data: SegmentationData, model, p: float):
     return map_values, best_pos, best_model, final
 
 
-def segment(data: SegmentationData, model, p: float) -> MapSegmentation:
+def segment(model, data: SegmentationData, p: float) -> MapSegmentation:
     """Exact MAP segmentation of one demonstration (the offline Viterbi).
 
     Args:
+        model: the segment model (the argument order of
+            :func:`cst_bayes.inference.online.segment`).
         data: from :meth:`~cst_bayes.AbstractionLibrary.prepare`; its ``log_bias`` is added to
             the log probability of a changepoint at each step.
-        model: the segment model.
         p: ``1/k``.
 
     Returns:
@@ -97,11 +98,11 @@ def segment(data: SegmentationData, model, p: float) -> MapSegmentation:
     >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
     >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
     ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
-    >>> result = segment(data, BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), p=0.1)
+    >>> result = segment(BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), data, p=0.1)
     >>> decode(result)
     [(0, 5, 0), (5, 10, 0)]
     """
-    _, best_pos, best_model, final = viterbi_tables(data, model, float(p))
+    _, best_pos, best_model, final = viterbi_tables(model, data, float(p))
     T_valid = jnp.sum(data.valid).astype(jnp.int32)
     starts, models, num = backtrack(best_pos, best_model, T_valid)
     return MapSegmentation(final[T_valid - 1], starts, models, num, T_valid)
