@@ -15,7 +15,8 @@ controller runs, the head fixates the object the robot is at.
 Hand controllers act on the object the robot is at: ``hand_extend`` moves the hand from
 wherever it is to the extended pose in front of the object; ``hand_forward``, ``hand_down``,
 ``hand_up``, ``hand_left`` and ``hand_right`` move it 14 cm that way, stopping early when the
-touch sensor reports contact and the hand stalls. Pressing the button or the switch is
+touch sensor reports contact and the hand stalls (it advanced less than 4 mm in the last
+half second, or lags its target by more than 3 cm). Pressing the button or the switch is
 ``hand_extend`` then ``hand_forward``; pulling the handle is ``hand_extend`` then ``hand_down``.
 
 Every controller is a generator of :class:`Command` that returns whether it succeeded; it
@@ -56,6 +57,9 @@ HAND_SPEED = 3.5
 HAND_TRAVEL = 14.0
 """Travel of the directional hand controllers (cm)."""
 DT = 1.0 / 8
+STALL_TICKS = 4
+STALL_PROGRESS = 0.4
+STALL_LAG = 3.0
 HAND_PRIMITIVES: dict[str, tuple[float, float, float]] = {
     "forward": (1.0, 0.0, 0.0), "down": (0.0, 0.0, -1.0), "up": (0.0, 0.0, 1.0),
     "left": (0.0, 1.0, 0.0), "right": (0.0, -1.0, 0.0),
@@ -289,9 +293,13 @@ def move_hand(sim: RedRoom, prim: str) -> Gen:
     direction = np.asarray(HAND_PRIMITIVES[prim])
     travelled = 0.0
     reason = "ok"
+    progress: list[float] = []
     while travelled < HAND_TRAVEL - 1e-9:
-        lag = float(np.linalg.norm(sim.robot.hand_target - sim.robot.hand_local()))
-        if lag > 0.012 and sim.robot.touching(sim.room):
+        progress.append(float(sim.robot.hand_local() @ direction) * 100)
+        lag = float(np.linalg.norm(sim.robot.hand_target - sim.robot.hand_local())) * 100
+        stalled = (len(progress) > STALL_TICKS
+                   and progress[-1] - progress[-1 - STALL_TICKS] < STALL_PROGRESS)
+        if sim.robot.touching(sim.room) and (lag > STALL_LAG or stalled):
             reason = "contact"
             break
         step = min(HAND_SPEED * DT, HAND_TRAVEL - travelled)

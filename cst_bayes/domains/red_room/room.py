@@ -13,7 +13,7 @@ of one fixed-base multibody whose base is the (compound) set of walls:
   (a force-limited position motor); it counts as pressed past 1.2 cm.
 * handle: a bar sticking 15 cm out of the wall on a vertical prismatic joint (8 cm travel) that
   springs back up; it counts as pulled past 5 cm.
-* door: a panel filling the 80 cm doorway on a vertical prismatic joint, held shut by a motor.
+* door: a panel filling the 70 cm doorway on a vertical prismatic joint, held shut by a motor.
   :class:`RoomLogic` drives it open (lifts it 95 cm) only when the handle is pulled *after* the
   button has been pressed (the button press is latched, the handle is edge-triggered).
 * switch: like the button, on the compartment's far wall; pressing it ends the task. With the
@@ -47,8 +47,8 @@ WALL_T = 0.05
 """Wall thickness (m)."""
 WALL_H = 0.90
 """Wall height (m)."""
-DOOR_Y = (0.35, 1.15)
-"""The doorway's extent along y in the east wall (m)."""
+DOOR_Y = (0.40, 1.10)
+"""The doorway's extent along y in the east wall (m): 70 cm wide."""
 COMPARTMENT_X = (ROOM_X + WALL_T, 4.80)
 """The compartment's inner extent along x (m)."""
 COMPARTMENT_Y = (0.15, 1.35)
@@ -165,8 +165,10 @@ def build_room(bc: Client) -> int:
     Returns:
         The room's body id. Its links are the button (0), handle (1), door (2), switch (3).
     """
-    floor = bc.createMultiBody(0, bc.createCollisionShape(p.GEOM_PLANE),
-                              bc.createVisualShape(p.GEOM_PLANE, rgbaColor=[0.8, 0.75, 0.7, 1]))
+    floor_vis = bc.createVisualShape(p.GEOM_BOX, halfExtents=[3.0, 2.0, 0.005],
+                                     visualFramePosition=[2.4, 1.2, -0.005],
+                                     rgbaColor=[0.82, 0.78, 0.72, 1])
+    floor = bc.createMultiBody(0, bc.createCollisionShape(p.GEOM_PLANE), floor_vis)
     bc.changeDynamics(floor, -1, lateralFriction=1.0)
     bc.setCollisionFilterGroupMask(floor, -1, ROOM_GROUP, 0xFFFF)
     red = (0.75, 0.12, 0.12, 1.0)

@@ -141,7 +141,7 @@ class Sensor:
         if not self.noise:
             return v.copy()
         z = v.copy()
-        z[0] += self.rng.normal(0.0, SIGMA_DIST[0] + SIGMA_DIST[1] * abs(v[0]))
+        z[0] = abs(z[0] + self.rng.normal(0.0, SIGMA_DIST[0] + SIGMA_DIST[1] * abs(v[0])))
         z[1] = float(wrap(z[1] + self.rng.normal(0.0, SIGMA_ANGLE)))
         mag = float(np.linalg.norm(v[2:]))
         z[2:] += self.rng.normal(0.0, SIGMA_HAND[0] + SIGMA_HAND[1] * mag, size=3)

@@ -96,6 +96,11 @@ class RedRoom:
     Use it as a context manager (``with RedRoom(seed=0) as sim:``) or call :meth:`close`.
     Poses are in the room frame, in centimetres and radians. :meth:`step` advances 1/8 s.
 
+    Attributes:
+        recording: when True, :meth:`step` appends its row to :attr:`log`.
+        sensing: when False the sensors are not updated (faster; the controllers do not need
+            them): used while learning.
+
     Args:
         seed: seed of the start-pose perturbation and of the sensor noise.
         noise: sensor noise and filtering on (True) or exact features (False).
@@ -116,6 +121,7 @@ class RedRoom:
         self.substeps = physics_hz // CONTROL_HZ
         self.noise = noise
         self.recording = False
+        self.sensing = True
         self.log: list[dict[str, Any]] = []
         self.reset(seed, start_pose_noise, pose)
 
@@ -295,7 +301,8 @@ class RedRoom:
         for _ in range(self.substeps):
             bc.stepSimulation()
             logic.update()
-        self.sensor.update()
+        if self.sensing:
+            self.sensor.update()
         self.steps += 1
         self.t = self.steps * dt
         if self.recording:
