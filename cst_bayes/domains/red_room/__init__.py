@@ -41,6 +41,7 @@ from cst_bayes.domains.red_room.recorder import (
     record_demonstration,
     record_demonstrations,
     run_policy,
+    run_until_skill,
     skill_of,
     skill_sequence,
 )
@@ -58,7 +59,8 @@ from cst_bayes.domains.red_room.sim import (
 __all__ = [
     "RedRoom", "TaskState", "learn_task", "LearningResult", "AbstractState", "TransitionModel",
     "abstract_state", "applicable", "OPTIMAL_POLICY", "record_demonstrations",
-    "record_demonstration", "run_policy", "declared_ranges", "perturbed_start_poses",
+    "record_demonstration", "run_policy", "run_until_skill", "declared_ranges",
+    "perturbed_start_poses",
     "EXPECTED_SKILLS", "skill_of", "skill_sequence", "DemonstrationFailed", "render_image",
     "render_array", "draw_room", "OBJECTS", "OBJECT_SPECS", "ObjectSpec", "START_POSE",
     "COLUMNS", "FEATURE_COLUMNS", "ACTION_COLUMNS", "CONTROL_HZ", "CONTROLLERS",

@@ -330,8 +330,9 @@ def run_controller(sim: RedRoom, name: str, until_phase: str | None = None,
     Args:
         sim: the simulator.
         name: controller name (see :data:`CONTROLLERS`).
-        until_phase: stop when this phase (the part after ":" in the label, e.g. "align")
-            ends, without running the rest.
+        until_phase: run only this phase (the part after ":" in the label, e.g. "align"):
+            stop, with success, as soon as the controller would start any other phase (at
+            once if it skips this one, e.g. the switch's align phase after the entrance).
         record: whether the steps are logged (when ``sim.recording`` is on).
 
     Returns:
@@ -350,11 +351,11 @@ def run_controller(sim: RedRoom, name: str, until_phase: str | None = None,
             except StopIteration as stop:
                 success, reason = True, stop.value or "ok"
                 break
+            if until_phase is not None and not cmd.label.endswith(f":{until_phase}"):
+                gen.close()
+                success = True
+                break
             if not phases or phases[-1] != cmd.label:
-                if until_phase is not None and phases and phases[-1].endswith(f":{until_phase}"):
-                    gen.close()
-                    success = True
-                    break
                 phases.append(cmd.label)
             sim.step(cmd.mode, cmd.action, cmd.label, cmd.arm_goal)
     except _Fail as fail:

@@ -24,7 +24,7 @@ from cst_bayes.domains.red_room.sim import (
 __all__ = [
     "declared_ranges", "record_demonstrations", "record_demonstration", "run_policy",
     "EXPECTED_SKILLS", "skill_of", "skill_sequence", "perturbed_start_poses",
-    "DemonstrationFailed",
+    "DemonstrationFailed", "run_until_skill",
 ]
 
 EXPECTED_SKILLS: tuple[str, ...] = (
@@ -105,6 +105,43 @@ def perturbed_start_poses(n: int = 10, seed: int = 0,
     """``n`` seeded start poses (x cm, y cm, heading rad) around the nominal start pose."""
     rng = np.random.default_rng(seed)
     return [perturbed_start(rng, noise) for _ in range(n)]
+
+
+def run_until_skill(sim: RedRoom, skill: str, policy: Sequence[str] = OPTIMAL_POLICY) -> None:
+    """Run the innate controllers of ``policy`` (unlogged) up to the start of ``skill``.
+
+    Use it to put the robot in the start state of a skill before replaying a learned policy
+    for it with :func:`run_policy`, e.g. after ``sim.reset(seed=k)`` for k = 0..9.
+
+    Args:
+        sim: the simulator, in the state where ``policy`` starts (the start pose).
+        skill: one of :data:`EXPECTED_SKILLS`.
+        policy: the controller sequence.
+
+    Raises:
+        ValueError: ``skill`` does not occur in ``policy``.
+        DemonstrationFailed: a controller failed on the way.
+    """
+    if skill not in EXPECTED_SKILLS:
+        raise ValueError(f"unknown skill {skill!r}; expected one of {EXPECTED_SKILLS}")
+
+    def run(name: str, until_phase: str | None = None) -> None:
+        res = sim.run_controller(name, until_phase=until_phase, record=False)
+        if not res.success:
+            raise DemonstrationFailed(f"{name} failed ({res.reason}): {sim.state_dict()}")
+
+    for name in policy:
+        if name.startswith("navigate_"):
+            obj = name[len("navigate_"):]
+            if skill == f"torso_{obj}:align":
+                return
+            if skill in (f"torso_{obj}:approach", f"torso_{obj}:through"):
+                run(name, until_phase="align")
+                return
+        elif name == "hand_extend" and skill == f"hand_{sim.location()}":
+            return
+        run(name)
+    raise ValueError(f"skill {skill!r} does not occur in the policy {list(policy)}")
 
 
 def record_demonstration(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> pd.DataFrame:

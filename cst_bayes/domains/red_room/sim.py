@@ -320,7 +320,8 @@ class RedRoom:
 
         Args:
             name: a controller name, e.g. "navigate_button", "hand_extend", "hand_forward".
-            until_phase: stop after this phase (e.g. "align") instead of running to the end.
+            until_phase: run only this phase (e.g. "align"), see
+                :func:`~cst_bayes.domains.red_room.controllers.run_controller`.
             record: log the steps (when :attr:`recording` is on).
 
         Returns:
