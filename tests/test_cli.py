@@ -244,3 +244,26 @@ def test_console_script_entry_point(inputs):
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr.strip().splitlines() == [
         f"cst-bayes: error: config file {str(out / 'missing.toml')!r} does not exist"]
+
+
+@pytest.mark.slow
+def test_demo_writes_chain_plot_and_report(tmp_path, capsys):
+    from cst_bayes import demo
+
+    assert demo.main(["--out", str(tmp_path / "out"), "--seed", "0"]) == 0
+    stdout = capsys.readouterr().out
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == sorted(
+        ["demo.csv", "config.toml", "chain.json", "chain_exact.json", "chain.png", "report.md"])
+    chain = json.loads((out / "chain.json").read_text())
+    assert [s["abstraction"] for s in chain["segments"]] == ["door", "key", "lock"]
+    assert (out / "chain.png").read_bytes()[:8] == PNG_MAGIC
+    report = (out / "report.md").read_text()
+    assert "3 of 3 true segments got the right abstraction" in report
+    assert "3 skills" in stdout
+    # the written inputs reproduce the chain through the CLI
+    code = cli.main(["segment", str(out / "demo.csv"), "--config", str(out / "config.toml"),
+                     "--out", str(tmp_path / "again.json"), "--quiet"])
+    again = json.loads((tmp_path / "again.json").read_text())
+    assert code == 0 and again["log_map"] == chain["log_map"]
+    assert [s["start"] for s in again["segments"]] == [s["start"] for s in chain["segments"]]
