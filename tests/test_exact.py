@@ -93,6 +93,30 @@ def test_exact_equals_brute_force(gamma):
     assert segmentation_log_map(data, model, p, want_segs) == pytest.approx(want, abs=1e-9, rel=0)
 
 
+@pytest.mark.slow
+def test_exact_equals_enumeration_with_segmentation_log_map():
+    """T = 7 with a forced changepoint, a barred abstraction and a bias: every segmentation and
+    labelling scored by the project's own batch oracle ``segmentation_log_map``."""
+    T = 7
+    forced = np.zeros(T, bool)
+    forced[3] = True
+    allowed = np.ones((T, 2), bool)
+    allowed[5:, 0] = False
+    bias = np.linspace(-1.0, 1.0, T)
+    data = _data(T=T, seed=3, forced=forced, allowed=allowed, log_bias=bias)
+    model = BayesLinear(delta=0.5, u=1.0, v=2.0, gamma=0.9)
+    p = 0.3
+    scores = {}
+    for comp in _compositions(T):
+        for labels in itertools.product(range(2), repeat=len(comp)):
+            segs = tuple((s, e, q) for (s, e), q in zip(comp, labels, strict=True))
+            scores[segs] = segmentation_log_map(data, model, p, segs)
+    want_segs = max(scores, key=scores.get)
+    result = exact.segment(model, data, p)
+    assert decode(result) == list(want_segs)
+    assert float(result.log_map) == pytest.approx(scores[want_segs], abs=1e-9, rel=0)
+
+
 def test_motor_rule_forced_and_allowed():
     """A forced changepoint at 4 and abstraction 1 barred from steps 6..9."""
     T = 10
