@@ -44,16 +44,25 @@ scaled ``a``-state at ``c`` (the place that skill's goal was reached), and the n
 demonstration's density at step ``t`` is evaluated on its own scaled ``a``-state at ``t``. All
 centres have equal weight: ``log_bias[t] = log (1/K) sum_k N(sigma_{a_k}(s_t); c_k, var I)``.
 
-Example: two demonstrations of the Figure 5 task merge into one chain-shaped tree.
+Example: returns that grow with ``x`` in two demonstrations and fall in a third (gamma = 0, so
+the target is the reward itself): the first two merge, the third starts a second tree.
 
->>> from cst_bayes import synthetic
->>> from cst_bayes.config import MergeConfig
->>> config = synthetic.point_robot_config().replace(
-...     merge=MergeConfig(model_options={"delta": 1e-4, "sigma2_v": 4.0, "beta_v": 100.0}))
->>> demos = [config.demonstration(synthetic.point_robot(s)[0], f"demo{s}") for s in (0, 1)]
->>> forest = build_tree(demos, config.build_library(), config, method="exact")
->>> len(forest.trees), [s.abstraction for s in forest.trees[0].skills]
-(1, ['lock', 'key', 'door'])
+>>> import numpy as np, pandas as pd
+>>> from cst_bayes import CSTConfig, Demonstration, MergeConfig, SkillChain
+>>> prior = {"delta": 1e-4, "sigma2_v": 0.01, "beta_v": 1.0}
+>>> config = CSTConfig(model_options={**prior, "gamma": 0.0},
+...     merge=MergeConfig(model_options=prior),
+...     abstractions=[{"name": "pos", "columns": ["x"], "basis": "fourier", "ranges": [[0, 1]]}])
+>>> library, model = config.build_merge_library(), config.build_merge_model()
+>>> rng, x = np.random.default_rng(0), np.linspace(0, 1, 40)
+>>> forest = SkillForest()
+>>> for name, slope in [("a", 2.0), ("b", 2.0), ("c", -3.0)]:
+...     frame = pd.DataFrame({"x": x, "reward": slope * x + rng.normal(0, 0.1, 40)})
+...     chain = SkillChain.from_labels([0], ["pos"], 40, demo=name)
+...     forest = merge_chain(forest, chain, Demonstration(frame, name=name), library, model,
+...                          config.merge)
+>>> [[s.demo for s in node.segments] for node in forest.nodes.values()]
+[['a', 'b'], ['c']]
 """
 
 from __future__ import annotations
