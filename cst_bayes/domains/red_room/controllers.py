@@ -103,7 +103,9 @@ class ControllerResult:
     Attributes:
         name: the controller.
         success: whether it reached its goal.
-        reason: "ok", "not visible", "timeout", "blocked", "not applicable" or "contact".
+        reason: "ok", "contact" (a hand move that stopped on touch), "done" (the switch got
+            pressed: the task is over and the controller stops at once), or, on failure,
+            "not visible", "not applicable", "timeout" or "blocked".
         steps: control steps taken (1/8 s each).
         sim_seconds: simulated seconds taken.
         phases: the phase labels, in order of appearance.
@@ -358,6 +360,10 @@ def run_controller(sim: RedRoom, name: str, until_phase: str | None = None,
             if not phases or phases[-1] != cmd.label:
                 phases.append(cmd.label)
             sim.step(cmd.mode, cmd.action, cmd.label, cmd.arm_goal)
+            if sim.done:  # the switch is pressed: the task (and the episode) is over
+                gen.close()
+                success, reason = True, "done"
+                break
     except _Fail as fail:
         success, reason = False, fail.reason
     finally:

@@ -92,12 +92,9 @@ class Robot:
             bc.setCollisionFilterGroupMask(self.body, link, ROBOT_GROUP, ROOM_GROUP)
         for j in names.values():
             bc.setJointMotorControl2(self.body, j, bc.VELOCITY_CONTROL, force=0)
-        q0 = ik(RETRACTED)
-        for j, q in zip(self.arm, q0, strict=True):
-            bc.resetJointState(self.body, j, float(q))
         self.hand_target = RETRACTED.copy()
         self._brake: tuple[float, float] | None = None
-        self.command_arm()
+        self.reset_arm(RETRACTED)
         self.drive(0.0, 0.0)
 
     # ----------------------------------------------------------------------------- base
@@ -146,6 +143,12 @@ class Robot:
         return float(np.hypot(lin[0], lin[1]))
 
     # ----------------------------------------------------------------------------- arm
+    def reset_arm(self, hand: np.ndarray = RETRACTED) -> None:
+        """Put the arm instantly (teleport, at rest) in the pose with the hand at ``hand``."""
+        for j, q in zip(self.arm, ik(hand), strict=True):
+            self.bc.resetJointState(self.body, j, float(q), 0.0)
+        self.set_hand_target(hand)
+
     def command_arm(self) -> None:
         """Send the joint targets for the current ``hand_target``."""
         bc = self.bc

@@ -187,7 +187,7 @@ def build_room(bc: Client) -> int:
         ((0.05, 0.01, 0.05), (b.marker[0], b.marker[1] + 0.01, b.marker[2]), (0, 1, 0), 0.2,
          (1.0, 0.85, 0.1, 1)),
         ((0.08, 0.075, 0.015), h.marker, (0, 0, -1), 0.2, (0.1, 0.6, 0.1, 1)),
-        (door_half, (ROOM_X + WALL_T / 2, _DOOR_MID, door_half[2] + 0.005), (0, 0, 1), 2.0,
+        (door_half, (ROOM_X + WALL_T / 2, _DOOR_MID, door_half[2] + 0.02), (0, 0, 1), 2.0,
          (0.45, 0.3, 0.15, 1)),
         ((0.01, 0.05, 0.05), (s.marker[0] + 0.01, s.marker[1], s.marker[2]), (1, 0, 0), 0.2,
          (0.1, 0.4, 1.0, 1)),
@@ -207,6 +207,8 @@ def build_room(bc: Client) -> int:
         linkJointTypes=[p.JOINT_PRISMATIC] * n,
         linkJointAxis=[list(lk[2]) for lk in links],
     )
+    # the walls stand on the floor: both are static, so skip their (useless) contacts
+    bc.setCollisionFilterPair(floor, room, -1, -1, 0)
     limits = [BUTTON_TRAVEL, HANDLE_TRAVEL, DOOR_LIFT, BUTTON_TRAVEL]
     for link in range(-1, n):
         bc.setCollisionFilterGroupMask(room, link, ROOM_GROUP, 0xFFFF)

@@ -146,6 +146,7 @@ class RedRoom:
         bc.resetSimulation()
         bc.setGravity(0, 0, -9.81)
         bc.setTimeStep(1.0 / self.physics_hz)
+        bc.setPhysicsEngineParameter(enableConeFriction=0)
         self.room = build_room(bc)
         self.logic = RoomLogic(bc, self.room)
         start = pose if pose is not None else perturbed_start(self.rng, start_pose_noise)
@@ -175,9 +176,16 @@ class RedRoom:
         x, y, th = self.robot.pose()
         return x * 100, y * 100, th
 
-    def set_pose(self, x: float, y: float, theta: float) -> None:
-        """Teleport the robot (at rest, arm as it is) to (x cm, y cm, heading rad)."""
+    def set_pose(self, x: float, y: float, theta: float, retract_arm: bool = True) -> None:
+        """Teleport the robot, at rest, to (x cm, y cm, heading rad).
+
+        Args:
+            x, y, theta: the pose.
+            retract_arm: also teleport the arm to its retracted pose (else it stays as is).
+        """
         self.robot.set_pose((x / 100, y / 100, theta))
+        if retract_arm:
+            self.robot.reset_arm()
         self.bc.stepSimulation()
         self.sensor.reset()
 
