@@ -77,6 +77,22 @@ class SegmentModel:
     def init(self, m: int) -> Any:
         raise NotImplementedError
 
+    # Models are static arguments of ``jit``: equal hyperparameters mean equal models, so two
+    # models built from the same config reuse one compiled detector.
+    def _identity(self) -> tuple:
+        try:
+            key = tuple(sorted(vars(self).items()))
+            hash(key)
+            return (type(self), key)
+        except TypeError:
+            return (type(self), id(self))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, SegmentModel) and self._identity() == other._identity()
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
+
     def update(self, stats: Any, phi_t: jnp.ndarray, r_t: jnp.ndarray) -> Any:
         raise NotImplementedError
 

@@ -198,8 +198,17 @@ class BayesLinear(SegmentModel):
         )
 
     def residual(self, stats: BayesLinearStats) -> jnp.ndarray:
-        """Eq. 14: ``y = sum R^2 - b^T (A + lambda I)^-1 b``."""
-        return stats.sum_r2 - stats.b @ (stats.P @ stats.b)
+        """Eq. 14: ``y = sum R^2 - b^T (A + lambda I)^-1 b``, computed stably.
+
+        ``y`` is a small difference of large numbers (``sum R^2`` can exceed ``y`` by 10^5), so
+        the rounding error of the running inverse ``P`` would be amplified. Instead the weights
+        ``x = P b`` get one step of iterative refinement against the exact ``A`` and ``y`` is
+        evaluated as the minimum of the quadratic ``sum R^2 - 2 b.x + x.(A + lambda I) x``,
+        whose error is second order in the error of ``x``. Cost: O(m^2).
+        """
+        A = stats.A + self.delta * jnp.eye(stats.A.shape[-1])
+        x = self.value_weights(stats)
+        return stats.sum_r2 - 2.0 * stats.b @ x + x @ (A @ x)
 
     def log_evidence(self, stats: BayesLinearStats, n) -> jnp.ndarray:
         """Eq. 12 in log form for a segment of ``n`` steps."""
@@ -244,12 +253,15 @@ class BayesLinear(SegmentModel):
     def weight_posterior(self, stats: BayesLinearStats, n) -> WeightPosterior:
         """The conjugate posterior of ``(w, sigma^2)`` given one segment's statistics."""
         return WeightPosterior(
-            mean=stats.P @ stats.b,
+            mean=self.value_weights(stats),
             cov=stats.P,
             shape=0.5 * (self.v + n),
             scale=0.5 * (self.u + jnp.maximum(self.residual(stats), 0.0)),
         )
 
     def value_weights(self, stats: BayesLinearStats) -> jnp.ndarray:
-        """Posterior-mean weights of the value function fit (ridge least squares)."""
-        return stats.P @ stats.b
+        """Posterior-mean weights ``(A + lambda I)^-1 b`` of the value-function fit (ridge least
+        squares), with one step of iterative refinement against the exact ``A``."""
+        A = stats.A + self.delta * jnp.eye(stats.A.shape[-1])
+        x = stats.P @ stats.b
+        return x + stats.P @ (stats.b - A @ x)

@@ -155,3 +155,25 @@ def test_evidence_is_finite_for_exact_fits():
     y = 2.0 + 3.0 * np.arange(50.0)
     model = BayesLinear(delta=1e-8, u=1e-9, v=1e-6, gamma=0.0)
     assert np.isfinite(float(model.log_evidence(model.stats_of(phi, y), 50)))
+
+
+def test_ill_conditioned_segment_evidence_matches_direct():
+    """A real point-robot segment: cond(A + lambda I) ~ 2e6 and sum R^2 / y ~ 7e4; the
+    incremental evidence must still match the direct solve (refined weights, quadratic form)."""
+    from cst_bayes.synthetic import point_robot, point_robot_config
+
+    frame, truth = point_robot(0)
+    cfg = point_robot_config()
+    lib, model = cfg.build_library(), cfg.build_model()
+    data = lib.prepare(cfg.demonstration(frame))
+    s, e, name = truth[1]
+    phi, r = np.asarray(data.phi[s:e, lib.index(name)]), np.asarray(data.reward[s:e])
+    R = truncated_returns(r, 1.0)
+    got = float(model.log_evidence(model.stats_of(phi, r), e - s))
+    assert got == pytest.approx(float(model.direct_log_evidence(phi, R)), rel=1e-8)
+
+
+def test_models_with_equal_hyperparameters_are_equal_static_arguments():
+    a, b = BayesLinear(0.1, 1.0, 2.0, 0.5), BayesLinear(0.1, 1.0, 2.0, 0.5)
+    assert a == b and hash(a) == hash(b)
+    assert a != BayesLinear(0.2, 1.0, 2.0, 0.5)
