@@ -37,12 +37,15 @@ rows ``E[s, :, :]`` (fixed start, every end) are computed for a block of starts 
 and the label marginal ``P(abstraction of the segment covering t = q)`` is a cumulative sum of
 the segment masses that start minus those that end.
 
-**Number of segments.** Its characteristic function ``phi_e(theta) = E[exp(i theta K) | changepoint
-at e, y[0:e)]`` obeys ``phi_e = exp(i theta) sum_s w(s | e) phi_s`` with the normalised forward
-weights ``w(s | e)``: a convex combination of unit-bounded numbers, numerically stable. At ``W``
-frequencies an FFT returns ``P(K = k)`` folded modulo ``W``; with ``W = T + 1`` (the default for
-``T < 128``) that is exact, otherwise the window of ``W`` counts centred on the exact mean is
-exact up to the (negligible, reported through the exact mean and variance) mass outside it.
+**Number of segments.** Its characteristic function given a changepoint at ``s``,
+``psi_s(theta) = E[exp(i theta K[s:T)) | changepoint at s, y[s:T)]``, obeys ``psi_T = 1``,
+``psi_s = exp(i theta) sum_e v(e | s) psi_e`` with the normalised backward weights
+``v(e | s) = exp(L[s, e] + trans(s, e) + B[e] - B[s])``: a convex combination of unit-bounded
+numbers, numerically stable, computed in the backward blocks (a matrix product for the ends
+beyond the block). At ``W`` frequencies an inverse FFT of ``psi_0`` returns ``P(K = k)`` folded
+modulo ``W``; with ``W = T + 1`` (the default for ``T < 128``) that is exact, otherwise the window
+of ``W`` counts centred on the exact mean is exact up to the mass outside it (the exact mean and
+variance are returned to check that it is negligible).
 
 **Sampling** runs forwards from step 0 with the backward messages: given a changepoint at ``s``,
 the next segment's end and abstraction have probabilities ``exp(E[s, e, q] - log|Q| +
@@ -94,9 +97,6 @@ class ForwardPass(NamedTuple):
         filter_changepoint: ``(T,)`` ``P(a segment starts at t | y[0:t+1])``.
         filter_labels: ``(T, Q)`` ``P(abstraction of the current segment | y[0:t+1])``.
         filter_run_length: ``(T,)`` ``E[t + 1 - C_t | y[0:t+1]]``, the current segment's length.
-        count_charfn: ``(W,)`` complex, ``E[exp(2 pi i j K / W) | y]``, ``j = 0..W-1``.
-        count_mean: ``()`` exact ``E[K | y]``.
-        count_var: ``()`` exact ``Var[K | y]``.
         map_log: ``()`` the log MAP value (``log_map`` of the MAP segmentation).
         map_pos: ``(T,)`` int32 back-pointers (start of the best last segment of ``[0, t+1)``).
         map_model: ``(T,)`` int32 its abstraction.
@@ -108,9 +108,6 @@ class ForwardPass(NamedTuple):
     filter_changepoint: jnp.ndarray
     filter_labels: jnp.ndarray
     filter_run_length: jnp.ndarray
-    count_charfn: jnp.ndarray
-    count_mean: jnp.ndarray
-    count_var: jnp.ndarray
     map_log: jnp.ndarray
     map_pos: jnp.ndarray
     map_model: jnp.ndarray
@@ -123,11 +120,18 @@ class BackwardPass(NamedTuple):
         log_backward: ``(T + 1,)`` ``B[s]``; ``B[T] = 0``.
         start_mass: ``(T, Q)`` ``P(a segment starts at s and has abstraction q | y)``.
         end_mass: ``(T + 1, Q)`` ``P(a segment with abstraction q ends at e | y)``.
+        count_charfn: ``(W // 2 + 1,)`` complex, ``E[exp(2 pi i j K / W) | y]``, ``j = 0..W/2``
+            (the other half are the complex conjugates).
+        count_mean: ``()`` exact ``E[K | y]``.
+        count_var: ``()`` exact ``Var[K | y]``.
     """
 
     log_backward: jnp.ndarray
     start_mass: jnp.ndarray
     end_mass: jnp.ndarray
+    count_charfn: jnp.ndarray
+    count_mean: jnp.ndarray
+    count_var: jnp.ndarray
 
 
 class PosteriorArrays(NamedTuple):
@@ -179,8 +183,8 @@ class SegmentationSamples(NamedTuple):
 
 
 def default_block_size(T: int, Q: int) -> int:
-    """Starts per backward block: the whole demonstration while ``T^2 |Q|`` fits 64 MiB."""
-    return int(max(1, min(T, _BLOCK_BUDGET // max(1, T * Q))))
+    """Starts per backward block: at most 256, and one ``(block, T, Q)`` block within 64 MiB."""
+    return int(max(1, min(T, 256, _BLOCK_BUDGET // max(1, T * Q))))
 
 
 def default_count_window(T: int) -> int:
@@ -194,28 +198,25 @@ def _safe_exp(x: jnp.ndarray, log_norm: jnp.ndarray) -> jnp.ndarray:
     return jnp.where(ok, jnp.exp(x - jnp.where(ok, log_norm, 0.0)), 0.0)
 
 
-@partial(jax.jit, static_argnames=("model", "p", "count_window"))
-def forward(data: SegmentationData, model, p: float, count_window: int) -> ForwardPass:
-    """The forward pass: log evidence, filtering summaries, segment-count law, MAP tables.
+@partial(jax.jit, static_argnames=("model", "p"))
+def forward(data: SegmentationData, model, p: float) -> ForwardPass:
+    """The forward pass: log evidence, filtering summaries and the MAP tables.
 
     Args:
         data: the demonstration's arrays (every step valid).
         model: a :class:`~cst_bayes.SegmentModel` (static).
         p: ``1/k`` (static).
-        count_window: ``W``, the number of frequencies of the count characteristic function.
 
     Returns:
         A :class:`ForwardPass`.
     """
     T, Q = data.phi.shape[:2]
-    W = count_window
     log_q = jnp.log(Q)
     starts = jnp.arange(T)
     bias_next = jnp.concatenate([data.log_bias[1:], jnp.zeros(1)])
-    rotate = jnp.exp(2j * jnp.pi * jnp.arange(W) / W)
 
     def body(carry, t, ev_t):
-        F, V, charfn, mean, second = carry
+        F, V = carry
         active = starts <= t
         n = t + 1 - starts
         lg = jnp.where(active, log_g(n, p), -jnp.inf)
@@ -228,11 +229,6 @@ def forward(data: SegmentationData, model, p: float, count_window: int) -> Forwa
         F = F.at[t + 1].set(norm + bias_next[t])
         log_filter = base + ls[:, None]
         log_prefix = logsumexp(log_filter)
-        # counts: w(s | t+1) mixes the laws given a changepoint at s, one more segment
-        w = _safe_exp(log_cp, norm)
-        charfn = charfn.at[t + 1].set(rotate * (w @ charfn[:T]))
-        mean = mean.at[t + 1].set(w @ (mean[:T] + 1.0))
-        second = second.at[t + 1].set(w @ (second[:T] + 2.0 * mean[:T] + 1.0))
         # filtering distribution of (last changepoint, abstraction)
         filt = _safe_exp(log_filter, log_prefix)
         out_filter = (log_prefix, jnp.sum(filt[t]), jnp.sum(filt, axis=0),
@@ -242,13 +238,10 @@ def forward(data: SegmentationData, model, p: float, count_window: int) -> Forwa
         flat = jnp.argmax(cont.reshape(-1))
         V = V.at[t + 1].set(cont.reshape(-1)[flat] + bias_next[t])
         out_map = ((flat // Q).astype(jnp.int32), (flat % Q).astype(jnp.int32))
-        return (F, V, charfn, mean, second), (out_filter, out_map)
+        return (F, V), (out_filter, out_map)
 
     F0 = jnp.full(T + 1, -jnp.inf).at[0].set(0.0)
-    charfn0 = jnp.zeros((T + 1, W), jnp.complex128).at[0].set(1.0)
-    zeros = jnp.zeros(T + 1)
-    init = (F0, F0, charfn0, zeros, zeros)
-    (F, V, charfn, mean, second), (filt, (pos, mod)) = scan_evidence(model, data, body, init)
+    (F, V), (filt, (pos, mod)) = scan_evidence(model, data, body, (F0, F0))
     log_p = jnp.log(p)
     return ForwardPass(
         log_forward=F,
@@ -257,9 +250,6 @@ def forward(data: SegmentationData, model, p: float, count_window: int) -> Forwa
         filter_changepoint=filt[1],
         filter_labels=filt[2],
         filter_run_length=filt[3],
-        count_charfn=charfn[T],
-        count_mean=mean[T],
-        count_var=second[T] - mean[T] ** 2,
         map_log=V[T] - log_p,
         map_pos=pos,
         map_model=mod,
@@ -282,12 +272,18 @@ def _rows(model, data: SegmentationData, starts: jnp.ndarray) -> jnp.ndarray:
     return jax.vmap(lambda s: segment_evidence_from(model, data, s))(starts)
 
 
-@partial(jax.jit, static_argnames=("model", "p", "block_size"))
+@partial(jax.jit, static_argnames=("model", "p", "block_size", "count_window"))
 def backward(
     data: SegmentationData, model, p: float, log_forward: jnp.ndarray,
-    log_evidence: jnp.ndarray, block_size: int,
+    log_evidence: jnp.ndarray, block_size: int, count_window: int,
 ) -> BackwardPass:
-    """The backward messages and the segment masses, one block of starts at a time.
+    """Backward messages, segment masses and the count law, one block of starts at a time.
+
+    Blocks of starts are visited latest first. Inside a block the messages ``B[s]`` and the
+    count characteristic functions ``psi_s(theta) = E[exp(i theta K[s:T)) | changepoint at s,
+    y[s:T)]`` (``psi_T = 1``, ``psi_s = exp(i theta) sum_e v(e | s) psi_e`` with
+    ``v(e | s) = exp(L[s, e] + trans(s, e) + B[e] - B[s])``) are sequential in ``s``; the
+    contribution of the ends beyond the block is one matrix product.
 
     Args:
         data: the demonstration's arrays (every step valid).
@@ -296,45 +292,83 @@ def backward(
         log_forward: ``(T + 1,)`` from :func:`forward`.
         log_evidence: ``()`` from :func:`forward`.
         block_size: starts per block (static); memory ``O(block_size * T * Q)``.
+        count_window: ``W``, frequencies of the count characteristic function (static).
 
     Returns:
         A :class:`BackwardPass`.
     """
     T, Q = data.phi.shape[:2]
     L = block_size
+    H = count_window // 2 + 1
     num_blocks = -(-T // L)
     log_q = jnp.log(Q)
+    rotate = jnp.exp(2j * jnp.pi * jnp.arange(H) / count_window)
+    ends = jnp.arange(1, T + 1)
 
     def block(carry, b):
-        B, start_mass, end_mass = carry
-        starts = b * L + jnp.arange(L)
+        B, start_mass, end_mass, psi, moments = carry
+        first = b * L
+        starts = first + jnp.arange(L)
         real = starts < T
-        idx = jnp.minimum(starts, T - 1)
+        idx = jnp.minimum(starts, T - 1)  # for gathers
+        out = jnp.where(real, starts, T + 1)  # for scatters: padding rows are dropped
         rows = _rows(model, data, idx) - log_q  # (L, T, Q)
         trans = _transition(idx, T, p, data.log_bias)  # (L, T)
         rows = jnp.where(real[:, None, None], rows + trans[:, :, None], -jnp.inf)
+        per_end = logsumexp(rows, axis=2)  # (L, T): end e = j + 1
 
         def one(B, i):
-            val = logsumexp(rows[i] + B[1:, None])
-            return B.at[idx[i]].set(jnp.where(real[i], val, B[idx[i]])), None
+            val = logsumexp(per_end[i] + B[1:])
+            return B.at[out[i]].set(val, mode="drop"), None
 
         B, _ = jax.lax.scan(one, B, jnp.arange(L)[::-1])
+        # segment masses
         log_seg = log_forward[idx][:, None, None] + rows + B[1:][None, :, None] - log_evidence
         mass = jnp.where(real[:, None, None], jnp.exp(log_seg), 0.0)
-        start_mass = start_mass.at[idx].add(jnp.sum(mass, axis=1))
+        start_mass = start_mass.at[out].add(jnp.sum(mass, axis=1), mode="drop")
         end_mass = end_mass.at[1:].add(jnp.sum(mass, axis=0))
-        return (B, start_mass, end_mass), None
+        # count law: v(e | s), split into ends beyond the block (one product) and inside it
+        v = _safe_exp(per_end + B[1:][None, :], B[idx][:, None])
+        v = jnp.where(real[:, None], v, 0.0)
+        beyond = (ends[None, :] >= first + L) | (ends[None, :] == T)
+        v_out = jnp.where(beyond, v, 0.0)
+        psi_out = v_out.astype(psi.dtype) @ psi[1:]  # (L, H)
+        mom_out = v_out @ jnp.concatenate([jnp.ones((T, 1)), moments[1:]], axis=1)  # (L, 3)
+        inner_end = starts  # end e = first + i', its column j = e - 1
+        col = jnp.clip(inner_end - 1, 0, T - 1)
+        v_in = jnp.where(((inner_end >= 1) & (inner_end < T))[None, :], v[:, col], 0.0)
+        v_in = jnp.where(beyond[:, col] | ~real[None, :], 0.0, v_in)
+
+        def two(carry, i):
+            psi_b, mom_b = carry
+            w = v_in[i]
+            new_psi = rotate * (psi_out[i] + w.astype(psi_b.dtype) @ psi_b)
+            total = mom_out[i, 0] + jnp.sum(w)
+            mean_e = mom_out[i, 1] + w @ mom_b[:, 0]
+            second_e = mom_out[i, 2] + w @ mom_b[:, 1]
+            new_mom = jnp.stack([total + mean_e, second_e + 2.0 * mean_e + total])
+            return (psi_b.at[i].set(new_psi), mom_b.at[i].set(new_mom)), None
+
+        init_b = (jnp.zeros((L, H), psi.dtype), jnp.zeros((L, 2)))
+        (psi_b, mom_b), _ = jax.lax.scan(two, init_b, jnp.arange(L)[::-1])
+        psi = psi.at[out].set(psi_b, mode="drop")
+        moments = moments.at[out].set(mom_b, mode="drop")
+        return (B, start_mass, end_mass, psi, moments), None
 
     B0 = jnp.full(T + 1, -jnp.inf).at[T].set(0.0)
-    init = (B0, jnp.zeros((T, Q)), jnp.zeros((T + 1, Q)))
-    (B, start_mass, end_mass), _ = jax.lax.scan(block, init, jnp.arange(num_blocks)[::-1])
-    return BackwardPass(B, start_mass, end_mass)
+    psi0 = jnp.zeros((T + 1, H), jnp.complex128).at[T].set(1.0)
+    init = (B0, jnp.zeros((T, Q)), jnp.zeros((T + 1, Q)), psi0, jnp.zeros((T + 1, 2)))
+    (B, start_mass, end_mass, psi, moments), _ = jax.lax.scan(
+        block, init, jnp.arange(num_blocks)[::-1]
+    )
+    mean, second = moments[0, 0], moments[0, 1]
+    return BackwardPass(B, start_mass, end_mass, psi[0], mean, second - mean**2)
 
 
-@partial(jax.jit, static_argnames=("T",))
-def _count_law(charfn: jnp.ndarray, mean: jnp.ndarray, T: int):
-    W = charfn.shape[0]
-    folded = jnp.real(jnp.fft.fft(charfn)) / W  # P(K = k mod W)
+@partial(jax.jit, static_argnames=("T", "W"))
+def _count_law(charfn_half: jnp.ndarray, mean: jnp.ndarray, T: int, W: int):
+    # P(K = k mod W) = (1/W) sum_j phi_j exp(-2 pi i j k / W), phi_{W-j} = conj(phi_j)
+    folded = jnp.fft.irfft(jnp.conj(charfn_half), n=W)
     offset = jnp.clip(jnp.round(mean).astype(jnp.int32) - W // 2, 0, max(T + 1 - W, 0))
     ks = offset + jnp.arange(W)
     return offset, jnp.clip(folded[ks % W], 0.0, 1.0)
@@ -371,15 +405,15 @@ def posterior_arrays(
     T, Q = data.phi.shape[:2]
     W = default_count_window(T) if count_window is None else int(count_window)
     L = default_block_size(T, Q) if block_size is None else int(block_size)
-    fw = forward(data, model, float(p), W)
-    bw = backward(data, model, float(p), fw.log_forward, fw.log_evidence, L)
+    fw = forward(data, model, float(p))
+    bw = backward(data, model, float(p), fw.log_forward, fw.log_evidence, L, W)
     cp = _safe_exp(fw.log_forward[:T] + bw.log_backward[:T], fw.log_evidence)
     labels = jnp.cumsum(bw.start_mass - bw.end_mass[:T], axis=0)
-    offset, counts = _count_law(fw.count_charfn, fw.count_mean, T)
+    offset, counts = _count_law(bw.count_charfn, bw.count_mean, T, W)
     return PosteriorArrays(
         log_evidence=fw.log_evidence, log_forward=fw.log_forward, log_backward=bw.log_backward,
         changepoint_prob=cp, label_prob=jnp.clip(labels, 0.0, 1.0), count_offset=offset,
-        count_prob=counts, count_mean=fw.count_mean, count_var=fw.count_var, forward=fw,
+        count_prob=counts, count_mean=bw.count_mean, count_var=bw.count_var, forward=fw,
     )
 
 
