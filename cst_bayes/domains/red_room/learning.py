@@ -107,6 +107,7 @@ class TransitionModel:
         default_factory=lambda: defaultdict(lambda: defaultdict(int)))
     seconds: dict[tuple[AbstractState, str], float] = field(
         default_factory=lambda: defaultdict(float))
+    _values: dict[AbstractState, float] = field(default_factory=dict, repr=False)
 
     def visit(self, s: AbstractState, acts: list[str]) -> None:
         """Record controllers found applicable in ``s`` (the union over visits)."""
@@ -131,7 +132,8 @@ class TransitionModel:
             (V, Q): state values and (state, controller) values; goal states have V = 0.
         """
         states = list(self.actions)
-        value = dict.fromkeys(states, 0.0)
+        # warm start from the last solution (new data changes it little)
+        value = {s: self._values.get(s, 0.0) for s in states}
         q: dict[tuple[AbstractState, str], float] = {}
         for _ in range(max_iter):
             delta = 0.0
@@ -153,6 +155,7 @@ class TransitionModel:
                 value[s] = best
             if delta < tol:
                 break
+        self._values = dict(value)
         return value, q
 
     def greedy_plan(self, start: AbstractState, max_len: int = 50) -> list[str]:

@@ -100,8 +100,8 @@ def draw_room(ax: Axes, door_open: bool = False, labels: bool = True,
         ax.plot([mx], [my], marker=marker, color=colour, markersize=8, zorder=3)
         if labels:
             nx, ny = spec.normal
-            ax.annotate(name, (mx, my), xytext=(mx + 18 * nx - 10, my + 18 * ny - 4),
-                        fontsize=8, color=colour, zorder=4)
+            ax.annotate(name, (mx, my), xytext=(mx + 20 * nx, my + 20 * ny + 14 * abs(nx)),
+                        fontsize=8, color=colour, zorder=4, ha="center", va="center")
     if start:
         sx, sy, th = START_POSE[0] * 100, START_POSE[1] * 100, START_POSE[2]
         ax.add_patch(FancyArrow(sx, sy, 20 * np.cos(th), 20 * np.sin(th), width=3,

@@ -252,7 +252,7 @@ class RoomLogic:
     handle_pulls: int = 0
 
     def update(self) -> None:
-        """Read the joints and update the latches; call after every physics step."""
+        """Read the joints and update the latches (the simulator calls it every 1/8 s)."""
         qb = self.bc.getJointState(self.room, BUTTON_LINK)[0]
         qh = self.bc.getJointState(self.room, HANDLE_LINK)[0]
         qs = self.bc.getJointState(self.room, SWITCH_LINK)[0]

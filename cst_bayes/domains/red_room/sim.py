@@ -305,10 +305,10 @@ class RedRoom:
         row.update(motor_mode=motor_mode, reward=-1.0, act_v=v, act_w=w,
                    act_hand_dx=float(hand_v[0]), act_hand_dy=float(hand_v[1]),
                    act_hand_dz=float(hand_v[2]), controller=controller)
-        bc, logic = self.bc, self.logic
+        bc = self.bc
         for _ in range(self.substeps):
             bc.stepSimulation()
-            logic.update()
+        self.logic.update()
         if self.sensing:
             self.sensor.update()
         self.steps += 1

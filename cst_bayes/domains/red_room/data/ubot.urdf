@@ -1,9 +1,11 @@
 <?xml version="1.0"?>
 <!-- A uBot-5-like mobile manipulator for the Red Room domain (units: metres, kilograms).
      Base frame: robot centre at wheel-axle height (0.08 m above the floor), x forwards,
-     y to the left, z up. Differential drive (two wheels, velocity controlled) with two
-     frictionless skid casters; a torso; a three-joint arm (shoulder yaw, shoulder pitch,
-     prismatic extension) whose only collision geometry is the spherical hand. -->
+     y to the left, z up. Differential drive (two wheels, velocity controlled; drawn as
+     cylinders, colliding as spheres, which is cheaper and rolls the same) with two
+     low-friction skid casters set 4 mm above the floor (the base rocks onto one of them);
+     a torso; a three-joint arm (shoulder yaw, shoulder pitch, prismatic extension) whose
+     only collision geometry is the spherical hand. -->
 <robot name="ubot">
   <material name="grey"><color rgba="0.45 0.45 0.5 1"/></material>
   <material name="dark"><color rgba="0.12 0.12 0.12 1"/></material>
@@ -33,7 +35,7 @@
       <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.001"/></inertial>
     <visual><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry>
       <material name="dark"/></visual>
-    <collision><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry></collision>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="left_wheel_joint" type="continuous">
     <parent link="chassis"/><child link="left_wheel"/>
@@ -46,7 +48,7 @@
       <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.001"/></inertial>
     <visual><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry>
       <material name="dark"/></visual>
-    <collision><origin rpy="1.5708 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry></collision>
+    <collision><geometry><sphere radius="0.08"/></geometry></collision>
   </link>
   <joint name="right_wheel_joint" type="continuous">
     <parent link="chassis"/><child link="right_wheel"/>
@@ -61,7 +63,7 @@
     <collision><geometry><sphere radius="0.03"/></geometry></collision>
   </link>
   <joint name="front_caster_joint" type="fixed">
-    <parent link="chassis"/><child link="front_caster"/><origin xyz="0.15 0 -0.05"/>
+    <parent link="chassis"/><child link="front_caster"/><origin xyz="0.15 0 -0.046"/>
   </joint>
 
   <link name="rear_caster">
@@ -72,7 +74,7 @@
     <collision><geometry><sphere radius="0.03"/></geometry></collision>
   </link>
   <joint name="rear_caster_joint" type="fixed">
-    <parent link="chassis"/><child link="rear_caster"/><origin xyz="-0.15 0 -0.05"/>
+    <parent link="chassis"/><child link="rear_caster"/><origin xyz="-0.15 0 -0.046"/>
   </joint>
 
   <link name="torso">
