@@ -43,7 +43,8 @@ def _actions(text: str | None) -> tuple[str, ...] | None:
 
 def _tree(args: argparse.Namespace) -> int:
     from cst_bayes.cli import atomic_write, check_output_path
-    from cst_bayes.config import CSTConfig
+    from cst_bayes.config import CSTConfig, MergeConfig
+    from cst_bayes.overlap import get_overlap_test
     from cst_bayes.tree import build_tree
 
     out = check_output_path(args.out, (".json",))
@@ -54,6 +55,7 @@ def _tree(args: argparse.Namespace) -> int:
         config = config.replace(seed=args.seed)
     library = config.build_library()
     config.build_merge_model()  # a bad [merge] table fails before any segmentation
+    get_overlap_test((config.merge or MergeConfig()).overlap)
     demos = []
     for path in args.demos:
         demo = config.load_demonstration(path)
