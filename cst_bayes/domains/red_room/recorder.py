@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 
 from cst_bayes.domains.red_room.learning import OPTIMAL_POLICY
+from cst_bayes.domains.red_room.robot import RETRACTED
 from cst_bayes.domains.red_room.room import OBJECTS, WORLD_BOUNDS_CM
 from cst_bayes.domains.red_room.sim import (
     DEFAULT_START_NOISE,
@@ -191,7 +192,8 @@ def record_demonstrations(n: int = 5, seed: int = 0, policy: Sequence[str] | Non
 
 def run_policy(sim: RedRoom, motor_mode: str, policy: Callable[[dict[str, Any]], Sequence[float]],
                stop: Callable[[dict[str, Any]], bool], max_steps: int = 2000,
-               gaze: str | None = None, label: str = "policy") -> tuple[bool, pd.DataFrame]:
+               gaze: str | None = None, label: str = "policy",
+               retract_arm: bool = True) -> tuple[bool, pd.DataFrame]:
     """Replay a (learned) skill policy at 8 Hz from the simulator's current state.
 
     Each step, the current observation row (a dict with the feature columns of
@@ -208,6 +210,8 @@ def run_policy(sim: RedRoom, motor_mode: str, policy: Callable[[dict[str, Any]],
         max_steps: give up (failure) after this many steps.
         gaze: object for the head to fixate (default: keep the current one).
         label: value of the ``controller`` column for these rows.
+        retract_arm: in torso mode, retract the arm in the background while driving, as the
+            navigation controllers do.
 
     Returns:
         (success, rows): whether ``stop`` fired within ``max_steps``, and the logged rows.
@@ -220,7 +224,9 @@ def run_policy(sim: RedRoom, motor_mode: str, policy: Callable[[dict[str, Any]],
         if stop(sim.observe()):
             success = True
             break
-        row = sim.step(motor_mode, tuple(float(a) for a in policy(sim.observe())), label)
+        action = tuple(float(a) for a in policy(sim.observe()))
+        goal = RETRACTED if retract_arm and motor_mode == "torso" else None
+        row = sim.step(motor_mode, action, label, arm_goal=goal)
         rows.append(row)
     else:
         success = bool(stop(sim.observe()))

@@ -19,7 +19,8 @@ and the other objects are seen only when they fall within 60 degrees of the gaze
 Measurements carry seeded Gaussian noise (standard deviation 0.5 cm + 1% of the distance for
 distances, 0.01 rad for angles, 0.3 cm + 1% of the magnitude for hand differences) and are
 smoothed by an exponential filter (weight 0.5 on the new measurement). While an object is out of
-view its last filtered values are held. With ``noise=False`` the features are exact (no noise,
+view its last filtered values are held (from a noisy prior map at reset if it has never been in
+view). With ``noise=False`` the features are exact (no noise,
 no smoothing) whenever the object is visible.
 """
 
@@ -76,7 +77,11 @@ class Sensor:
         self.reset()
 
     def reset(self) -> None:
-        """Initialise the filters with one (noisy) measurement of every object."""
+        """Initialise the filters with one (noisy) measurement of every object, in view or not.
+
+        This stands for a prior map of the room: an object that has never been in view holds
+        this initial estimate until it is first seen.
+        """
         truth = self.true_features()
         self.values = {o: self._measure(v) for o, v in truth.items()}
         self.visible = self.in_view()
