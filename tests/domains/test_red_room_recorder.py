@@ -116,3 +116,7 @@ def test_run_policy_replays_torso_and_hand_skills() -> None:
 def test_declared_ranges_are_finite_and_ordered() -> None:
     for col, (lo, hi) in declared_ranges().items():
         assert math.isfinite(lo) and math.isfinite(hi) and lo <= hi, col
+
+
+def test_declared_ranges_have_width() -> None:
+    assert all(hi > lo for lo, hi in declared_ranges().values())

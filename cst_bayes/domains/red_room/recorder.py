@@ -43,14 +43,15 @@ class DemonstrationFailed(RuntimeError):
 def declared_ranges() -> dict[str, tuple[float, float]]:
     """A (lo, hi) range per numeric logged column, guaranteed to contain every logged value.
 
-    Only the label columns ``motor_mode`` and ``controller`` have no range.
+    Only the label columns ``motor_mode`` and ``controller`` have no range. Every range has
+    a non-zero width.
 
     Distances are bounded by the diagonal of the world's bounding box (room plus compartment,
     up to 2 m high), angles by [-pi, pi], positions by the world's bounding box (the hand by
     that box grown by the arm's reach), actions by the speed limits of
     :meth:`RedRoom.step`. Use them to scale features to [0, 1] for a Fourier basis.
     """
-    (x0, x1), (y0, y1), (z0, z1) = WORLD_BOUNDS_CM
+    (x0, x1), (y0, y1), (z0, z1) = ((round(lo, 6), round(hi, 6)) for lo, hi in WORLD_BOUNDS_CM)
     diag = math.ceil(math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2 + (z1 - z0) ** 2) / 10) * 10
     out: dict[str, tuple[float, float]] = {}
     for o in OBJECTS:
@@ -59,7 +60,7 @@ def declared_ranges() -> dict[str, tuple[float, float]]:
         for axis in ("dx", "dy", "dz"):
             out[f"hand_{o}_{axis}"] = (-float(diag), float(diag))
         out[f"{o}_visible"] = (0.0, 1.0)
-    out["reward"] = (-1.0, -1.0)
+    out["reward"] = (-1.0, 0.0)  # always -1; a range of non-zero width, safe to scale by
     out["act_v"] = (-V_MAX, V_MAX)
     out["act_w"] = (-W_MAX, W_MAX)
     for axis in ("dx", "dy", "dz"):
