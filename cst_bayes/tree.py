@@ -327,6 +327,10 @@ class SkillTree:
     def demos(self) -> list[str]:
         return list(dict.fromkeys(s.demo for n in self.skills for s in n.segments))
 
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per skill of this tree (the columns of :meth:`SkillForest.to_dataframe`)."""
+        return pd.DataFrame(_tree_rows(self, 0)).drop(columns="tree")
+
     def chain_of(self, demo: str) -> list[SkillNode]:
         """The skills demonstration ``demo`` went through, in time order."""
         nodes = [(min(s.start for s in n.segments if s.demo == demo), n)
@@ -619,6 +623,12 @@ def merge_chain(
     if missing:
         raise ConfigError(f"{name}: abstraction(s) {missing} are not in the merge library "
                           f"{list(library.names)}")
+    template = type(model.init(1))
+    untyped = sorted(i for i, n in forest.nodes.items() if not isinstance(n.merge_stats, template))
+    if untyped:
+        raise CSTError(f"skill(s) {untyped} carry no {template.__name__} merge statistics; read "
+                       "the forest with SkillForest.from_json(text, model=merge_model) and the "
+                       "same [merge] model to merge more chains into it")
     excised: list[ExcisedWait] = []
     if merge.excise_waits:
         chain, excised = excise_waits(chain, demo, library, merge.wait_tolerance)
@@ -672,6 +682,9 @@ def alignment_log_bias(forest: SkillForest, demo: Demonstration, library,
     """
     from cst_bayes.inference.bias import GaussianMixtureBias
 
+    if demo.name in forest.demos:
+        raise DemonstrationError(f"a demonstration named {demo.name!r} is already in the "
+                                 "forest; give each demonstration a unique name")
     states = _StateCache({**forest.demos, demo.name: demo}, library)
     per_demo: dict[str, list[tuple[int, int, str]]] = {}
     for node in forest.nodes.values():
@@ -747,6 +760,11 @@ def build_tree(
     demos = [_as_demo(d, config, i) for i, d in enumerate(demos)]
     if not demos:
         raise DemonstrationError("build_tree: no demonstrations given")
+    names = [d.name for d in demos]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise DemonstrationError(f"build_tree: demonstration names repeat: {dupes}; give each "
+                                 "a unique name")
     for demo in demos:
         log_bias = None
         if align and forest.nodes:

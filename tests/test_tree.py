@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from cst_bayes import CSTConfig, Demonstration, MergeConfig, Segment, SkillChain, synthetic
-from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
+from cst_bayes.errors import ConfigError, CSTError, DemonstrationError, PluginError
 from cst_bayes.inference.evidence import segment_stats
 from cst_bayes.overlap import bounding_box, get_overlap_test, register_overlap_test
 from cst_bayes.priors import truncated_returns
@@ -113,6 +113,7 @@ def test_two_chains_sharing_final_skill_merge_all_the_way_back():
     assert set(forest.skills) == set(forest.nodes)
     table = forest.to_dataframe()
     assert list(table["abstraction"]) == ["lock", "key", "door"]
+    assert list(tree.to_dataframe()["id"]) == list(table["id"])
     assert table["parent"].isna().tolist() == [True, False, False]
     assert (table["n"] == [sum(s.n for s in n.segments) for n in tree.skills]).all()
     # round trip through JSON, statistics included: merging can go on after loading
@@ -368,6 +369,11 @@ def test_merge_errors_name_the_problem(rng):
     bad = SkillChain.from_labels([0], ["door"], demo.num_steps, demo="b")
     with pytest.raises(ConfigError, match=r"\['door'\] are not in the merge library"):
         merge_chain(forest, bad, Demonstration(demo.frame, name="b"), library, model)
+    untyped = SkillForest.from_json(forest.to_json())  # no model: statistics stay plain dicts
+    with pytest.raises(CSTError, match=r"from_json\(text, model=merge_model\)"):
+        merge_chain(untyped, chain, Demonstration(demo.frame, name="d"), library, model)
+    with pytest.raises(DemonstrationError, match="names repeat"):
+        build_tree([demo, demo], None, config)
     with pytest.raises(ConfigError, match="unknown test"):
         merge_chain(forest, chain, Demonstration(demo.frame, name="c"), library, model,
                     overlap="boxes")
