@@ -253,8 +253,10 @@ def machine() -> str:
     import jax
 
     ncpu = os.cpu_count()
-    return (f"{cpu}, {ncpu} logical CPUs (benchmark pinned to one), "
-            f"Python {platform.python_version()}, jax {jax.__version__}, {platform.system()}")
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    return (f"{cpu}, {ncpu} logical CPUs, load average at start {load} (a shared machine: "
+            f"expect +-30% on single timings), Python {platform.python_version()}, "
+            f"jax {jax.__version__}, {platform.system()}")
 
 
 def fmt_row(r, base):

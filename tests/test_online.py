@@ -401,3 +401,16 @@ def test_n120_matches_exact_on_piecewise_linear_signal():
         got = decode(online.segment(model, data, params, seed))
         assert len(exact) >= 6
         assert _same_up_to(got, exact, 3), (seed, got, exact)
+
+
+def test_equal_shapes_do_not_recompile():
+    model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
+    params = online.OnlineParams(p=1 / 30, max_particles=20, resample_to=10)
+    first, _, _ = switching_data(80, 2, 2, seed=1)
+    second, _, _ = switching_data(80, 2, 2, seed=2)
+    online.segment(model, first, params, 0)
+    size = online._segment_jit._cache_size()
+    online.segment(model, second, params, jax.random.key(7))
+    online.segment(model, first, online.OnlineParams(p=1 / 30, max_particles=20,
+                                                     resample_to=10), 3)
+    assert online._segment_jit._cache_size() == size
