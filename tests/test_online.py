@@ -178,6 +178,19 @@ def test_unpruned_equals_numpy_viterbi_T200(gamma):
     assert abs(segmentation_log_map(data, model, p, segs) - best) < 1e-8
 
 
+def test_unpruned_equals_exact_viterbi_T200_with_motor_rule():
+    pytest.importorskip("cst_bayes.inference.exact")
+    T, Q = 200, 3
+    data, _, _ = switching_data(T, Q, 3, seed=17, motor=True)
+    data = data._replace(log_bias=jnp.asarray(np.random.default_rng(0).normal(0, 1, T)))
+    model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.7)
+    p = 1 / 40
+    best, segs = exact_segments(data, model, p)
+    res = online.segment(model, data, unpruned(p, T, Q), 0)
+    assert decode(res) == segs
+    assert abs(float(res.log_map) - best) < TOL
+
+
 def test_log_map_is_the_score_of_the_returned_segmentation():
     data, _, _ = switching_data(300, 3, 3, seed=11)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
