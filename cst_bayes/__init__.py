@@ -17,10 +17,13 @@ from cst_bayes.plugins import load_abstraction, load_model  # noqa: E402
 from cst_bayes.priors import noise_prior, truncated_returns  # noqa: E402
 from cst_bayes.segment_model import SegmentModel  # noqa: E402
 from cst_bayes.segmentation import segment, segment_demo, segment_many  # noqa: E402
+from cst_bayes.skill import Skill  # noqa: E402
+from cst_bayes.tree import SkillForest, SkillTree, build_tree, merge_chain  # noqa: E402
 
 __all__ = [
     "Abstraction", "AbstractionLibrary", "SegmentationData", "Segment", "SkillChain",
     "CSTConfig", "MergeConfig", "Demonstration", "CSTError", "ConfigError", "DemonstrationError",
     "PluginError", "segmentation_log_map", "load_abstraction", "load_model", "noise_prior",
     "truncated_returns", "SegmentModel", "segment", "segment_demo", "segment_many",
+    "Skill", "SkillForest", "SkillTree", "build_tree", "merge_chain",
 ]

@@ -45,7 +45,8 @@ __all__ = ["CSTConfig", "MergeConfig", "noise_prior", "RESAMPLERS"]
 
 RESAMPLERS = ("stratified_optimal", "systematic")
 _ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
-_MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap")
+_MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap",
+                      "policy_order", "policy_folds")
 
 
 def _int(table: str, key: str, value: Any, lo: int) -> int:
@@ -80,6 +81,11 @@ class MergeConfig:
             change of any column, in the column's units) is a "wait skill" (footnote 7).
         excise_waits: remove wait skills before merging (default on).
         overlap: the entry-point-free name of the overlap test (built in: ``bounding_box``).
+        policy_order: Fourier order of the skills' ridge policies (the paper: 5).
+        policy_folds: cross-validation folds choosing the ridge penalty (the paper: 10).
+
+    ``wait_tolerance`` is in the columns' own units: the default suits noise-free sensors; with
+    noisy sensing set it above the noise's range (the point robot needs about 5 cm).
     """
 
     order: int = 5
@@ -90,6 +96,8 @@ class MergeConfig:
     wait_tolerance: float = 1e-3
     excise_waits: bool = True
     overlap: str = "bounding_box"
+    policy_order: int = 5
+    policy_folds: int = 10
 
     @classmethod
     def from_dict(cls, table: dict[str, Any]) -> MergeConfig:
@@ -115,6 +123,10 @@ class MergeConfig:
             if not isinstance(engine["overlap"], str):
                 raise ConfigError(f"[merge] overlap must be a name, got {engine['overlap']!r}")
             kw["overlap"] = engine["overlap"]
+        if "policy_order" in engine:
+            kw["policy_order"] = _int("merge", "policy_order", engine["policy_order"], 0)
+        if "policy_folds" in engine:
+            kw["policy_folds"] = _int("merge", "policy_folds", engine["policy_folds"], 2)
         if table:
             kw["model_options"] = table
         return cls(**kw)
@@ -124,7 +136,8 @@ class MergeConfig:
         if self.alignment_variance is not None:
             out["alignment_variance"] = self.alignment_variance
         out.update(wait_tolerance=self.wait_tolerance, excise_waits=self.excise_waits,
-                   overlap=self.overlap)
+                   overlap=self.overlap, policy_order=self.policy_order,
+                   policy_folds=self.policy_folds)
         return out
 
 
@@ -143,6 +156,8 @@ class CSTConfig:
         seed: the default PRNG seed of the online detector.
         reward_column: name of the reward column.
         motor_column: name of the motor-mode column, or None (no motor rule).
+        action_columns: the continuous action columns the skills' policies predict
+            (``[columns] actions``); empty for none.
         abstractions: the ``[[abstraction]]`` tables, in order.
         merge: the ``[merge]`` table, or None when the config has none.
     """
@@ -158,6 +173,7 @@ class CSTConfig:
     seed: int = 0
     reward_column: str = "reward"
     motor_column: str | None = None
+    action_columns: tuple[str, ...] = ()
     abstractions: tuple[dict[str, Any], ...] = ()
     merge: MergeConfig | None = None
 
@@ -175,6 +191,10 @@ class CSTConfig:
                               f"got {self.resampler!r}")
         _int("cst", "seed", self.seed, 0)
         object.__setattr__(self, "abstractions", tuple(dict(a) for a in self.abstractions))
+        acts = self.action_columns
+        if isinstance(acts, str) or not all(isinstance(a, str) for a in acts):
+            raise ConfigError(f"[columns] actions must be a list of column names, got {acts!r}")
+        object.__setattr__(self, "action_columns", tuple(acts))
         self.build_model()  # validates the model options now, not at first use
 
     # -- construction ------------------------------------------------------------------------
@@ -192,14 +212,17 @@ class CSTConfig:
         if cst:
             kw["model_options"] = cst
         cols = dict(data.get("columns", {}))
-        bad = sorted(set(cols) - {"reward", "motor"})
+        bad = sorted(set(cols) - {"reward", "motor", "actions"})
         if bad:
-            raise ConfigError(f"[columns] unknown key(s) {bad}; valid: ['motor', 'reward']")
+            raise ConfigError(
+                f"[columns] unknown key(s) {bad}; valid: ['actions', 'motor', 'reward']"
+            )
         for key in ("reward", "motor"):
             if key in cols and not isinstance(cols[key], str):
                 raise ConfigError(f"[columns] {key} must be a column name, got {cols[key]!r}")
         kw["reward_column"] = cols.get("reward", "reward")
         kw["motor_column"] = cols.get("motor")
+        kw["action_columns"] = cols.get("actions", ())
         abstractions = data.get("abstraction", [])
         if not isinstance(abstractions, list) or not all(isinstance(a, dict) for a in abstractions):
             raise ConfigError("'abstraction' must be an array of tables ([[abstraction]])")
@@ -234,6 +257,8 @@ class CSTConfig:
         cols: dict[str, Any] = {"reward": self.reward_column}
         if self.motor_column is not None:
             cols["motor"] = self.motor_column
+        if self.action_columns:
+            cols["actions"] = list(self.action_columns)
         out: dict[str, Any] = {"cst": cst, "columns": cols,
                                "abstraction": [dict(a) for a in self.abstractions]}
         if self.merge is not None:

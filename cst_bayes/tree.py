@@ -739,7 +739,8 @@ def build_tree(
         config: supplies both models, the detector settings and ``[merge]`` (defaults when
             the config has none).
         method: the detector, ``"online"`` (Figure 4) or ``"exact"``.
-        actions: action columns for the skills' policies (None: no policies).
+        actions: action columns for the skills' policies (default: the config's
+            ``[columns] actions``; none there: no policies).
         align: use the alignment bias (default: when ``[merge] alignment_variance`` is set).
         seed: the online detector's seed (default ``config.seed``).
         progress: called with ``(demo name, chain)`` after each segmentation.
@@ -774,4 +775,6 @@ def build_tree(
         if progress is not None:
             progress(demo.name, chain)
         forest = merge_chain(forest, chain, demo, merge_library, merge_model, merge)
-    return forest.fit_skills(actions=actions, model=merge_model)
+    actions = actions if actions is not None else (config.action_columns or None)
+    return forest.fit_skills(actions=actions, model=merge_model, policy_order=merge.policy_order,
+                             folds=merge.policy_folds)

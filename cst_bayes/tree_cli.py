@@ -53,6 +53,7 @@ def _tree(args: argparse.Namespace) -> int:
     config = CSTConfig.from_toml(args.config)
     if args.seed is not None:
         config = config.replace(seed=args.seed)
+    actions = actions or config.action_columns or None
     library = config.build_library()
     config.build_merge_model()  # a bad [merge] table fails before any segmentation
     get_overlap_test((config.merge or MergeConfig()).overlap)

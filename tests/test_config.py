@@ -95,3 +95,16 @@ def test_python_construction_matches_toml(tmp_path):
     assert same == cfg
     with pytest.raises(ConfigError, match="resample_to"):
         cfg.replace(resample_to=500)
+
+
+def test_actions_and_policy_keys(tmp_path):
+    text = GOOD.replace('motor = "motor_mode"', 'motor = "motor_mode"\nactions = ["v", "w"]')
+    text = text.replace("order = 5", "order = 5\npolicy_order = 3\npolicy_folds = 5")
+    cfg = CSTConfig.from_toml(write(tmp_path, text))
+    assert cfg.action_columns == ("v", "w")
+    assert (cfg.merge.policy_order, cfg.merge.policy_folds) == (3, 5)
+    assert CSTConfig.from_toml(write(tmp_path, cfg.to_toml())) == cfg
+    with pytest.raises(ConfigError, match="policy_folds"):
+        CSTConfig.from_toml(write(tmp_path, text.replace("policy_folds = 5", "policy_folds = 1")))
+    with pytest.raises(ConfigError, match="actions"):
+        CSTConfig(action_columns="v")
