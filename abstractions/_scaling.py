@@ -10,6 +10,20 @@ import numpy as np
 from cst_bayes.errors import ConfigError, DemonstrationError
 
 
+def parse_order(name: str, order) -> int:
+    """Validate a basis order: an integer >= 0."""
+    if isinstance(order, bool) or not isinstance(order, int) or order < 0:
+        raise ConfigError(f"abstraction {name!r}: 'order' must be an integer >= 0, got {order!r}")
+    return order
+
+
+def parse_clip(name: str, clip) -> bool:
+    """Validate the ``clip`` flag."""
+    if not isinstance(clip, bool):
+        raise ConfigError(f"abstraction {name!r}: 'clip' must be true or false, got {clip!r}")
+    return clip
+
+
 def parse_ranges(name: str, columns: Sequence[str], ranges) -> tuple[tuple[float, float], ...]:
     """Validate ``ranges``: one finite ``[lo, hi]`` with ``lo < hi`` per column."""
     if ranges is None or isinstance(ranges, str | bytes) or len(ranges) != len(columns):

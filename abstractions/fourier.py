@@ -8,9 +8,14 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from abstractions._scaling import check_in_range, parse_ranges, scale_unit
+from abstractions._scaling import (
+    check_in_range,
+    parse_clip,
+    parse_order,
+    parse_ranges,
+    scale_unit,
+)
 from cst_bayes.abstraction import Abstraction
-from cst_bayes.errors import ConfigError
 
 
 class Fourier(Abstraction):
@@ -44,15 +49,9 @@ class Fourier(Abstraction):
         clip: bool = False,
     ) -> None:
         super().__init__(name, columns, motor)
-        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
-            raise ConfigError(
-                f"abstraction {name!r}: 'order' must be an integer >= 0, got {order!r}"
-            )
-        if not isinstance(clip, bool):
-            raise ConfigError(f"abstraction {name!r}: 'clip' must be true or false, got {clip!r}")
-        self.order = order
+        self.order = parse_order(name, order)
         self.ranges = parse_ranges(name, self.columns, ranges)
-        self.clip = clip
+        self.clip = parse_clip(name, clip)
         self._coeffs = np.array(
             list(itertools.product(range(order + 1), repeat=len(self.columns))), dtype=float
         ).reshape(-1, len(self.columns))

@@ -8,7 +8,13 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from abstractions._scaling import check_in_range, parse_ranges, scale_unit
+from abstractions._scaling import (
+    check_in_range,
+    parse_clip,
+    parse_order,
+    parse_ranges,
+    scale_unit,
+)
 from cst_bayes.abstraction import Abstraction
 from cst_bayes.errors import ConfigError
 
@@ -43,15 +49,11 @@ class Polynomial(Abstraction):
         clip: bool = False,
     ) -> None:
         super().__init__(name, columns, motor)
-        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
-            raise ConfigError(
-                f"abstraction {name!r}: 'order' must be an integer >= 0, got {order!r}"
-            )
         if clip and ranges is None:
             raise ConfigError(f"abstraction {name!r}: 'clip' needs 'ranges'")
-        self.order = order
+        self.order = parse_order(name, order)
         self.ranges = None if ranges is None else parse_ranges(name, self.columns, ranges)
-        self.clip = bool(clip)
+        self.clip = parse_clip(name, clip)
         d = len(self.columns)
         powers = [c for c in itertools.product(range(order + 1), repeat=d) if sum(c) <= order]
         powers.sort(key=lambda c: (sum(c), c))
