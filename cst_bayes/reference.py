@@ -22,10 +22,13 @@ Generative model (the same as the detectors', for a bounded number of segments):
 
 :func:`sample_posterior` runs numpyro's ``DiscreteHMCGibbs`` (exact Gibbs updates of the
 discrete sites from their conditionals, NUTS on the continuous ones) and returns
-``arviz.InferenceData`` with the derived sites ``num_segments``, ``first_changepoint`` and
-``labels`` (the abstraction of every step). :func:`simulate_prior` draws demonstrations from the
-unbounded prior, for simulation-based calibration. :func:`sample_segment_parameters` samples one
-segment's ``(w, sigma2)`` posterior with NUTS (to check the Normal-Inverse-Gamma closed form).
+``arviz.InferenceData`` with the derived sites ``num_segments``, ``first_changepoint``,
+``last_changepoint`` (0 when there is none), ``labels`` (the abstraction of every step) and the
+identified per-segment ``segment_sigma2`` and ``segment_label`` (in time order; the slots
+themselves are exchangeable, so their own marginals mix segments). :func:`simulate_prior` draws
+demonstrations from the unbounded prior, for simulation-based calibration.
+:func:`sample_segment_parameters` samples one segment's ``(w, sigma2)`` posterior with NUTS (to
+check the Normal-Inverse-Gamma closed form).
 """
 
 from __future__ import annotations
@@ -135,7 +138,17 @@ def segmentation_model(
     mean = jnp.sum(phi[t, step_label] * w[slot], axis=-1)
     numpyro.deterministic("num_segments", 1 + jnp.sum(boundaries > 0))
     first = jnp.min(jnp.where(boundaries > 0, boundaries, T)) if max_segments > 1 else T
+    last = jnp.max(jnp.where(boundaries > 0, boundaries, 0)) if max_segments > 1 else 0
     numpyro.deterministic("first_changepoint", first)
+    numpyro.deterministic("last_changepoint", last)
+    # the slots in time order (the boundary sites are exchangeable, the segments are not):
+    # unused slots last, reported as 0
+    slot_start = jnp.concatenate([jnp.zeros(1, boundaries.dtype),
+                                  jnp.where(boundaries > 0, boundaries, T + 1)])
+    order = jnp.argsort(slot_start)
+    in_use = slot_start[order] <= T
+    numpyro.deterministic("segment_sigma2", jnp.where(in_use, sigma2[order], 0.0))
+    numpyro.deterministic("segment_label", jnp.where(in_use, labels[order], -1))
     numpyro.deterministic("labels", step_label)
     numpyro.sample("returns", dist.Normal(mean, jnp.sqrt(sigma2[slot])).to_event(1),
                    obs=targets)
