@@ -1,4 +1,4 @@
-"""Generate tests/fixtures/hildensia_changepoint.npz with hildensia's bayesian_changepoint_detection.
+"""Generate tests/fixtures/hildensia_changepoint.npz with hildensia's changepoint library.
 
 Run once, with the optional ``bench`` extra installed (``bayesian-changepoint-detection==0.2.dev1``
 and its undeclared dependency ``decorator``; this release is pure numpy/scipy, torch is not
