@@ -14,6 +14,7 @@ from cst_bayes.demonstration import Demonstration  # noqa: E402
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError, PluginError  # noqa: E402
 from cst_bayes.inference.score import segmentation_log_map  # noqa: E402
 from cst_bayes.plugins import load_abstraction, load_model  # noqa: E402
+from cst_bayes.posterior import SegmentationPosterior  # noqa: E402
 from cst_bayes.priors import noise_prior, truncated_returns  # noqa: E402
 from cst_bayes.segment_model import SegmentModel  # noqa: E402
 from cst_bayes.segmentation import segment, segment_demo, segment_many  # noqa: E402
@@ -25,5 +26,5 @@ __all__ = [
     "CSTConfig", "MergeConfig", "Demonstration", "CSTError", "ConfigError", "DemonstrationError",
     "PluginError", "segmentation_log_map", "load_abstraction", "load_model", "noise_prior",
     "truncated_returns", "SegmentModel", "segment", "segment_demo", "segment_many",
-    "Skill", "SkillForest", "SkillTree", "build_tree", "merge_chain",
+    "SegmentationPosterior", "Skill", "SkillForest", "SkillTree", "build_tree", "merge_chain",
 ]
