@@ -201,14 +201,14 @@ class BayesLinear(SegmentModel):
         """Eq. 14: ``y = sum R^2 - b^T (A + lambda I)^-1 b``, computed stably.
 
         ``y`` is a small difference of large numbers (``sum R^2`` can exceed ``y`` by 10^5), so
-        the rounding error of the running inverse ``P`` would be amplified. Instead the weights
-        ``x = P b`` get one step of iterative refinement against the exact ``A`` and ``y`` is
-        evaluated as the minimum of the quadratic ``sum R^2 - 2 b.x + x.(A + lambda I) x``,
-        whose error is second order in the error of ``x``. Cost: O(m^2).
+        ``sum R^2 - b^T P b`` would amplify the rounding error of the running inverse ``P``.
+        Instead ``y`` is evaluated as the quadratic ``sum R^2 - 2 b.x + x.(A + lambda I) x`` at
+        ``x = P b``: it is minimised by the exact weights, so its error is second order in the
+        error of ``x``, and ``A`` itself is an exact running sum. Cost: two O(m^2) products.
         """
-        A = stats.A + self.delta * jnp.eye(stats.A.shape[-1])
-        x = self.value_weights(stats)
-        return stats.sum_r2 - 2.0 * stats.b @ x + x @ (A @ x)
+        x = stats.P @ stats.b
+        Mx = stats.A @ x + self.delta * x
+        return stats.sum_r2 - 2.0 * stats.b @ x + x @ Mx
 
     def log_evidence(self, stats: BayesLinearStats, n) -> jnp.ndarray:
         """Eq. 12 in log form for a segment of ``n`` steps."""
