@@ -98,13 +98,39 @@ def test_hand_controllers_need_an_object() -> None:
 
 def test_until_phase_runs_only_that_phase() -> None:
     with RedRoom(seed=0, noise=False) as sim:
+        spec = OBJECT_SPECS["button"]
+
+        def bearing() -> float:
+            x, y, th = sim.pose()
+            return float(wrap(np.arctan2(spec.marker[1] * 100 - y, spec.marker[0] * 100 - x) - th))
+
+        start = bearing()
         res = sim.run_controller("navigate_button", until_phase="align")
         assert res.success and res.phases == ["navigate_button:align"]
-        spec = OBJECT_SPECS["button"]
+        # the align phase holds the button's bearing and stops on the button's normal
         x, y, th = sim.pose()
-        px, py = spec.pre_xy * 100
-        assert np.hypot(x - px, y - py) < NAV_TOL_CM
-        assert abs(float(wrap(th - spec.facing))) < NAV_TOL_RAD
+        assert abs(x - spec.marker[0] * 100) < NAV_TOL_CM
+        assert abs(bearing() - start) < NAV_TOL_RAD
         res = sim.run_controller("navigate_button")  # aligned: only the approach is left
         assert res.phases == ["navigate_button:approach"]
         assert_at(sim, "button")
+
+
+def test_align_holds_the_bearing_and_approach_is_straight() -> None:
+    """Each navigation phase is one motion: constant bearing in the align phase, constant
+    bearing 0 and constant speed in the approach (after its quick turn)."""
+    from cst_bayes.domains.red_room import record_demonstration
+
+    with RedRoom(seed=1, noise=False) as sim:
+        frame = record_demonstration(sim)
+    for obj in ("button", "handle", "entrance"):
+        align = frame[frame["controller"] == f"navigate_{obj}:align"]
+        angle = align[f"torso_{obj}_angle"].to_numpy()[2:]
+        assert np.ptp(angle) < 0.02, obj  # the bearing is held within ~1 degree
+        phase = "through" if obj == "entrance" else "approach"
+        appr = frame[frame["controller"] == f"navigate_{obj}:{phase}"]
+        moving = appr[appr["act_v"] > 0]
+        assert len(appr) - len(moving) <= 10, obj  # the quick turn takes a few steps
+        speed = -np.diff(moving[f"torso_{obj}_dist"].to_numpy())
+        # constant speed once the wheels have spun up (2 steps), up to the shortened last step
+        assert np.allclose(speed[3:-1], speed[3:-1].mean(), atol=0.02), obj

@@ -62,18 +62,22 @@ def test_demonstration_follows_the_10_skills(demo: pd.DataFrame) -> None:
     acts_hand = demo[["act_hand_dx", "act_hand_dy", "act_hand_dz"]]
     assert (acts_hand[~hand] == 0.0).all().all()
     assert (demo[["act_v", "act_w"]][hand] == 0.0).all().all()
-    # distinct motions: approaches drive straight at the object; aligns also turn in place
+    # distinct motions: aligns drive (forwards or in reverse) holding the object's bearing;
+    # approaches turn quickly to face it, then drive straight at it
     for obj in ("button", "handle", "entrance"):
         phase = "through" if obj == "entrance" else "approach"
         app = demo[demo["controller"] == f"navigate_{obj}:{phase}"]
         ali = demo[demo["controller"] == f"navigate_{obj}:align"]
-        assert (app["act_v"] > 0).all()
-        assert app[f"torso_{obj}_angle"].abs().max() < 0.1
-        assert app["act_w"].abs().max() < 0.1
-        turning = (ali["act_v"] == 0) & (ali["act_w"].abs() > 0)
-        assert turning.sum() >= 8
-    for label in LABELS:  # every phase lasts a while (at least 2 s)
-        assert (demo["controller"] == label).sum() >= 16, label
+        assert (ali["act_v"].abs() > 0).all()
+        assert np.ptp(ali[f"torso_{obj}_angle"].to_numpy()[2:]) < 0.5  # held (noisy sensing)
+        turn = app["act_v"] == 0
+        assert 0 < turn.sum() <= 10 and not turn.iloc[turn.sum():].any()
+        drive = app[~turn]
+        assert (drive["act_v"] > 0).all()
+        assert drive[f"torso_{obj}_angle"].iloc[2:].abs().max() < 0.2
+        assert drive["act_w"].abs().max() < 0.1
+    for label in LABELS:  # every phase lasts a while (at least 1 s)
+        assert (demo["controller"] == label).sum() >= 8, label
 
 
 @pytest.mark.slow

@@ -1,13 +1,27 @@
 """The robot's innate closed-loop controllers (Section 7 of the paper).
 
-Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases:
+Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases,
+"aligning the robot with the normal of the target object, then moving toward that feature":
 
-1. ``align``: retract the arm, turn toward and drive to the object's pre-approach point on its
-   normal (via the doorway's axis when the path crosses the east wall), then turn to face the
-   object. Skipped when the robot already stands on the normal, inside the pre-approach
-   point, facing the object (e.g. the switch right after driving through the entrance).
-2. ``approach`` (``through`` for the entrance): drive straight in, steering at the object,
-   to arm's reach (for the entrance: until the robot stands inside the compartment).
+1. ``align``: drive, forwards or in reverse, holding the object at the bearing it has when the
+   controller starts (a deviated pursuit: the head fixates the object and the base keeps it at
+   a constant angle), until the robot reaches the object's normal. Holding the bearing, the
+   distance to the object changes at a constant rate and the azimuth about it monotonically,
+   so the robot meets the normal at a distance fixed by its start (see
+   :func:`hold_bearing_plan`); the direction is the one that turns the azimuth toward the
+   normal. If the current bearing cannot reach the normal (too close to the heading axis, or it
+   would meet the normal too near or too far), the robot first turns in place to hold 45
+   degrees; the demonstrations never need this. Skipped when the robot already stands on the
+   normal (e.g. the switch right after driving through the entrance). Crossing the east wall
+   (exploration only), the robot first drives to the doorway's axis.
+2. ``approach`` (``through`` for the entrance): a quick turn in place (2 rad/s) to face the
+   object, then a straight drive at constant speed, steering at the object, to arm's reach (for
+   the entrance: until the robot stands inside the compartment). The last step of every motion
+   is shortened so that it stops on its goal: no slow-down.
+
+Each phase is thus one motion at one speed whose return (time to go) is an affine function of
+the object's distance (and angle) in that phase: the shape CST's value regression fits with a
+single segment per phase (docs/red_room.md).
 
 While a navigation controller runs, the head fixates its target (``sim.gaze``); while a hand
 controller runs, the head fixates the object the robot is at.
@@ -16,14 +30,16 @@ Hand controllers act on the object the robot is at: ``hand_extend`` moves the ha
 wherever it is to the extended pose in front of the object; ``hand_forward``, ``hand_down``,
 ``hand_up``, ``hand_left`` and ``hand_right`` move it 14 cm that way, stopping early when the
 touch sensor reports contact and the hand stalls (it advanced less than 4 mm in the last
-half second, or lags its target by more than 3 cm). Pressing the button or the switch is
-``hand_extend`` then ``hand_forward``; pulling the handle is ``hand_extend`` then ``hand_down``.
+3 steps, or lags its target by more than 1.5 cm). All hand motions run at the same speed
+(4 cm/s), so extending and then pushing is one motion in the hand's coordinates. Pressing the
+button or the switch is ``hand_extend`` then ``hand_forward``; pulling the handle is
+``hand_extend`` then ``hand_down``.
 
 Every controller is a generator of :class:`Command` that returns whether it succeeded; it
 reads the robot's pose from the simulator (perfect localisation) and fails on a timeout, when
 its target is not visible, or when the base is blocked (commanded forwards, not moving).
-Controllers run at the 8 Hz control rate. Speeds: 7 cm/s forwards, 0.3 rad/s turning,
-5 cm/s hand extension, 3.5 cm/s hand motion.
+Controllers run at the 8 Hz control rate. Speeds: 6 cm/s driving, 2 rad/s quick turns,
+0.25 rad/s other turns in place, 4 cm/s hand motion.
 """
 
 from __future__ import annotations
@@ -49,17 +65,23 @@ __all__ = [
 V_NAV = 6.0
 """Cruise speed of the navigation controllers (cm/s)."""
 W_NAV = 0.25
-"""Largest turn rate of the navigation controllers (rad/s)."""
-EXTEND_SPEED = 5.0
+"""Turn rate of the navigation controllers when turning in place (rad/s)."""
+W_MAX_TRACK = 0.30
+"""Largest turn rate while holding a bearing (rad/s)."""
+W_TURN = 2.0
+"""Turn rate of the quick turn in place that starts the approach phase (rad/s)."""
+ALIGNED_MAX = 3.0
+"""Farthest distance (m) along an object's normal at which the robot counts as aligned."""
+EXTEND_SPEED = 4.0
 """Hand speed while extending the arm (cm/s)."""
-HAND_SPEED = 3.5
+HAND_SPEED = 4.0
 """Hand speed of the directional hand controllers (cm/s)."""
 HAND_TRAVEL = 14.0
 """Travel of the directional hand controllers (cm)."""
 DT = 1.0 / 8
-STALL_TICKS = 4
+STALL_TICKS = 3
 STALL_PROGRESS = 0.4
-STALL_LAG = 3.0
+STALL_LAG = 1.5
 HAND_PRIMITIVES: dict[str, tuple[float, float, float]] = {
     "forward": (1.0, 0.0, 0.0), "down": (0.0, 0.0, -1.0), "up": (0.0, 0.0, 1.0),
     "left": (0.0, 1.0, 0.0), "right": (0.0, -1.0, 0.0),
@@ -156,18 +178,6 @@ class _Watchdog:
                 raise _Fail("blocked")
 
 
-def _turn_to(sim: RedRoom, heading: float, label: str, dog: _Watchdog,
-             tol: float = 0.01) -> Generator[Command, None, None]:
-    while True:
-        _, th = _pose_m(sim)
-        e = float(wrap(heading - th))
-        if abs(e) < tol:
-            return
-        w = float(np.sign(e) * min(W_NAV, max(0.05, 1.5 * abs(e))))
-        dog.check(0.0)
-        yield _torso(0.0, w, label)
-
-
 def _go_to(sim: RedRoom, target: np.ndarray, label: str, dog: _Watchdog,
            final: bool) -> Generator[Command, None, None]:
     """Turn toward ``target`` (m), then drive to it with heading feedback."""
@@ -214,19 +224,115 @@ def _waypoints(pos: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
     return [*pts, goal]
 
 
-def _aligned(sim: RedRoom, obj: str) -> bool:
-    spec = OBJECT_SPECS[obj]
+def _polar(sim: RedRoom, spec) -> tuple[float, float, float]:
+    """The robot in the object's polar frame: (distance rho m, azimuth psi rad measured
+    counter-clockwise from the object's normal, bearing alpha rad of the object relative to
+    the heading, positive to the left)."""
     pos, th = _pose_m(sim)
+    rel = pos - np.asarray(spec.marker[:2])
+    rho = float(np.hypot(*rel))
+    psi = float(wrap(np.arctan2(rel[1], rel[0]) - np.arctan2(spec.normal[1], spec.normal[0])))
+    alpha = float(wrap(np.arctan2(-rel[1], -rel[0]) - th))
+    return rho, psi, alpha
+
+
+def _aligned(sim: RedRoom, obj: str) -> bool:
+    """On the object's normal (within 4 cm) and in front of its reach pose."""
+    spec = OBJECT_SPECS[obj]
+    pos, _ = _pose_m(sim)
     rel = pos - np.asarray(spec.marker[:2])
     n = np.asarray(spec.normal)
     along = float(rel @ n)
     lateral = float(abs(rel[0] * n[1] - rel[1] * n[0]))
-    return (lateral < 0.04 and spec.reach + 0.02 < along < spec.pre + 0.05
-            and abs(float(wrap(th - spec.facing))) < 0.1)
+    return lateral < 0.04 and spec.reach + 0.02 < along < ALIGNED_MAX
+
+
+@dataclass(frozen=True)
+class BearingPlan:
+    """How the align phase reaches an object's normal by holding a constant bearing.
+
+    Attributes:
+        bearing: the bearing (rad, object relative to the heading, positive left) to hold.
+        direction: +1 forwards, -1 in reverse.
+        rho_end: the distance (m) from the object at which the robot meets its normal.
+        rotate: whether the robot must first turn in place to ``bearing`` (the current
+            bearing cannot reach the normal: a fallback, never needed in the demonstrations).
+    """
+
+    bearing: float
+    direction: int
+    rho_end: float
+    rotate: bool
+
+
+def hold_bearing_plan(rho: float, psi: float, alpha: float, reach: float,
+                      rho_max: float = 2.6) -> BearingPlan:
+    """Plan the align phase from the robot's polar coordinates about an object.
+
+    Driving at constant speed ``v`` (``direction * V_NAV``) with the object held at bearing
+    ``alpha`` (a deviated pursuit, a logarithmic spiral about the object), the distance changes
+    at the constant rate ``-v cos(alpha)`` and the azimuth at ``v sin(alpha) / rho``, so
+    ``d psi / d rho = -tan(alpha) / rho``: the robot meets the normal (``psi = 0``) at
+    ``rho_end = rho exp(psi / tan(alpha))``. The direction is the one whose azimuth change has
+    the sign of ``-psi``; the current bearing is kept if it is at least 10 degrees from the
+    heading axis and meets the normal between ``reach + 0.3 m`` and ``rho_max``. Otherwise
+    (never in the demonstrations) the robot first turns in place to hold 45 degrees forwards.
+
+    Args:
+        rho: distance to the object (m).
+        psi: the robot's azimuth about the object, from its normal (rad, counter-clockwise).
+        alpha: the object's current bearing (rad, positive left).
+        reach: the object's reach distance (m).
+        rho_max: the farthest acceptable meeting distance (m).
+    """
+    margin = np.deg2rad(10.0)
+    ok_axis = margin < abs(alpha) < np.pi / 2 - margin or np.pi / 2 + margin < abs(alpha) < (
+        np.pi - margin)
+    if ok_axis and abs(psi) > 1e-3:
+        # psi_dot = v sin(alpha) / rho must have the sign of -psi
+        direction = 1 if np.sign(np.sin(alpha)) == -np.sign(psi) else -1
+        rho_end = float(rho * np.exp(psi / np.tan(alpha)))
+        if reach + 0.3 <= rho_end <= rho_max:
+            return BearingPlan(float(alpha), direction, rho_end, False)
+    bearing = -float(np.sign(psi) or 1.0) * np.pi / 4
+    return BearingPlan(bearing, 1, float(rho * np.exp(psi / np.tan(bearing))), True)
+
+
+def _rotate_to_bearing(sim: RedRoom, spec, bearing: float, label: str, dog: _Watchdog,
+                       rate: float) -> Generator[Command, None, None]:
+    """Turn in place at the constant ``rate`` until the object is at ``bearing`` (the last step
+    shortened to land on it). The bearing moves monotonically from its current value to
+    ``bearing`` without passing behind the robot (no wrap at +-pi)."""
+    while True:
+        _, _, alpha = _polar(sim, spec)
+        e = bearing - alpha  # turning by -e (right for e > 0) brings alpha to bearing
+        if abs(e) < 0.004:
+            return
+        w = -float(np.sign(e)) * min(rate, abs(e) / DT)
+        dog.check(0.0)
+        yield _torso(0.0, w, label)
+
+
+def _hold_bearing(sim: RedRoom, spec, plan: BearingPlan, label: str, dog: _Watchdog
+                  ) -> Generator[Command, None, None]:
+    """Drive at :data:`V_NAV` (forwards or in reverse) holding the object at the plan's
+    bearing until the robot meets the object's normal (the last step shortened to stop on
+    it)."""
+    v = plan.direction * V_NAV / 100
+    while True:
+        rho, psi, alpha = _polar(sim, spec)
+        rate = v * np.sin(alpha) / rho  # d psi / dt
+        if abs(psi) < 0.001 or psi * rate > 0 or rho < spec.reach + 0.05:
+            return
+        scale = min(1.0, abs(psi) / (abs(rate) * DT))
+        w = v * np.sin(plan.bearing) / rho + 2.0 * float(wrap(alpha - plan.bearing))
+        dog.check(abs(v) * 100 * scale)
+        yield _torso(v * 100 * scale, float(np.clip(w, -W_MAX_TRACK, W_MAX_TRACK)) * scale,
+                     label)
 
 
 def navigate(sim: RedRoom, obj: str) -> Gen:
-    """Navigate to ``obj``: align with its normal, then approach (or drive through) it."""
+    """Navigate to ``obj``: align with its normal, then turn and approach (or drive through)."""
     spec = OBJECT_SPECS[obj]
     if obj not in sim.visible_objects():
         raise _Fail("not visible")
@@ -235,24 +341,27 @@ def navigate(sim: RedRoom, obj: str) -> Gen:
     if not _aligned(sim, obj):
         dog = _Watchdog(sim, 150.0)
         pos, _ = _pose_m(sim)
-        pts = _waypoints(pos, spec.pre_xy)
-        for i, pt in enumerate(pts):
-            yield from _go_to(sim, pt, align, dog, final=i == len(pts) - 1)
-        yield from _turn_to(sim, spec.facing, align, dog)
+        for pt in _waypoints(pos, spec.pre_xy)[:-1]:  # crossing the east wall: the doorway
+            yield from _go_to(sim, pt, align, dog, final=False)
+        if not _aligned(sim, obj):
+            plan = hold_bearing_plan(*_polar(sim, spec), spec.reach)
+            if plan.rotate:
+                yield from _rotate_to_bearing(sim, spec, plan.bearing, align, dog, W_NAV)
+            yield from _hold_bearing(sim, spec, plan, align, dog)
     label = f"navigate_{obj}:{'through' if obj == 'entrance' else 'approach'}"
-    dog = _Watchdog(sim, 60.0)
+    dog = _Watchdog(sim, 90.0)
+    yield from _rotate_to_bearing(sim, spec, 0.0, label, dog, W_TURN)
     marker = np.asarray(spec.marker[:2])
     n = np.asarray(spec.normal)
-    aim = marker
     while True:
         pos, th = _pose_m(sim)
         remaining = float((pos - marker) @ n) - spec.reach
-        if remaining <= 0.003:
+        if remaining <= 0.002:
             break
-        d = aim - pos
+        d = marker - pos
         e = float(wrap(np.arctan2(d[1], d[0]) - th))
-        v = min(V_NAV, max(1.5, 80.0 * remaining))
-        w = float(np.clip(1.5 * e, -W_NAV, W_NAV))
+        v = min(V_NAV, remaining * 100 / DT)  # constant speed; the last step lands on reach
+        w = float(np.clip(1.5 * e, -W_NAV, W_NAV)) * v / V_NAV
         dog.check(v)
         yield _torso(v, w, label)
     return "ok"

@@ -32,8 +32,9 @@ UPPER_ARM = 0.08
 """Distance from the shoulder to the hand at zero extension (m)."""
 EXTENSION_MAX = 0.40
 """Travel of the prismatic extension (m)."""
-RETRACTED = np.array([0.20, 0.0, 0.50])
-"""Hand position (base frame, m) with the arm retracted: hanging in front of the chest."""
+RETRACTED = np.array([0.20, 0.0, 0.60])
+"""Hand position (base frame, m) with the arm retracted: raised in front of the chest, so
+that extending it moves the hand forwards and slightly down."""
 EXTENDED = np.array([0.40, 0.0, 0.54])
 """Hand position (base frame, m) with the arm extended: 62 cm above the floor, 40 cm ahead."""
 CAMERA = np.array([0.05, 0.0, 0.66])

@@ -5,13 +5,17 @@ The room is 355 cm x 245 cm. Room frame: origin at the inner south-west corner, 
 metres; everything this package logs is in centimetres (distances) and radians (angles).
 
 Layout (all on the walls, as in Figure 14): the start pose is near the south-west corner; the
-*button* and the *handle* are on the north wall; the *door* is in the east wall; behind it is a
-compartment (120 cm deep) whose far wall carries the *switch*. The mechanisms are real joints
+*button* and the *handle* are on the north wall, 70 cm apart (1 m and 1.7 m from the west
+wall); the *door* is in the east wall; behind it is a compartment (120 cm deep) whose far wall
+carries the *switch*. The placement is chosen so that each navigation controller's two phases
+are single motions (see :mod:`.controllers`): from the button the robot backs away holding the
+handle at its bearing, from the handle it backs toward the doorway's axis holding the entrance
+at its bearing. The mechanisms are real joints
 of one fixed-base multibody whose base is the (compound) set of walls:
 
 * button: a plate on a prismatic joint pushed into the wall (2 cm travel) against a spring
   (a force-limited position motor); it counts as pressed past 1.2 cm.
-* handle: a bar sticking 15 cm out of the wall on a vertical prismatic joint (8 cm travel) that
+* handle: a bar sticking 15 cm out of the wall on a vertical prismatic joint (10 cm travel) that
   springs back up; it counts as pulled past 5 cm.
 * door: a panel filling the 70 cm doorway on a vertical prismatic joint, held shut by a motor.
   :class:`RoomLogic` drives it open (lifts it 95 cm) only when the handle is pulled *after* the
@@ -53,13 +57,14 @@ COMPARTMENT_X = (ROOM_X + WALL_T, 4.80)
 """The compartment's inner extent along x (m)."""
 COMPARTMENT_Y = (0.15, 1.35)
 """The compartment's inner extent along y (m)."""
-START_POSE = (0.55, 0.45, float(np.pi / 2))
-"""Nominal start pose (x m, y m, heading rad): near the south-west corner, facing north."""
+START_POSE = (0.55, 0.45, float(np.pi / 8))
+"""Nominal start pose (x m, y m, heading rad): near the south-west corner, facing east-north-east
+(the button 55 degrees to its left)."""
 ROOM_GROUP = 1
 """Collision group of the room and floor (rays use it as their mask)."""
 
 BUTTON_TRAVEL, BUTTON_PRESSED = 0.02, 0.012
-HANDLE_TRAVEL, HANDLE_PULLED = 0.08, 0.05
+HANDLE_TRAVEL, HANDLE_PULLED = 0.10, 0.05
 DOOR_LIFT, DOOR_OPEN_AT = 0.95, 0.85
 SPRING_FORCE = 6.0
 DOOR_SPEED = 0.25
@@ -108,7 +113,7 @@ _DOOR_MID = 0.5 * (DOOR_Y[0] + DOOR_Y[1])
 OBJECT_SPECS: dict[str, ObjectSpec] = {
     "button": ObjectSpec("button", (1.00, ROOM_Y - 0.02, 0.62), (0.0, -1.0), 0.48, 0.98,
                          BUTTON_LINK),
-    "handle": ObjectSpec("handle", (2.40, ROOM_Y - 0.075, 0.535), (0.0, -1.0), 0.425, 0.925,
+    "handle": ObjectSpec("handle", (1.70, ROOM_Y - 0.075, 0.535), (0.0, -1.0), 0.425, 0.925,
                          HANDLE_LINK),
     "entrance": ObjectSpec("entrance", (ROOM_X + WALL_T + 0.35, _DOOR_MID, 0.45), (-1.0, 0.0),
                            0.13, 1.20, DOOR_LINK),
@@ -213,7 +218,7 @@ def build_room(bc: Client) -> int:
     for link in range(-1, n):
         bc.setCollisionFilterGroupMask(room, link, ROOM_GROUP, 0xFFFF)
     for link, upper in enumerate(limits):
-        bc.changeDynamics(room, link, lateralFriction=0.5)
+        bc.changeDynamics(room, link, lateralFriction=1.5)
         # joint limits must be set on their own: combined with damping they are ignored
         bc.changeDynamics(room, link, jointLowerLimit=0.0, jointUpperLimit=upper)
         bc.setJointMotorControl2(room, link, p.VELOCITY_CONTROL, force=0)

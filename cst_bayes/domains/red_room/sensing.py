@@ -16,12 +16,16 @@ navigation controller, or the object that the hand acts on); with no gaze object
 straight ahead. So the target of a controller stays in view whenever it is in line of sight,
 and the other objects are seen only when they fall within 60 degrees of the gaze direction.
 
-Measurements carry seeded Gaussian noise (standard deviation 0.5 cm + 1% of the distance for
-distances, 0.01 rad for angles, 0.3 cm + 1% of the magnitude for hand differences) and are
-smoothed by an exponential filter (weight 0.5 on the new measurement). While an object is out of
-view its last filtered values are held (from a noisy prior map at reset if it has never been in
-view). With ``noise=False`` the features are exact (no noise,
-no smoothing) whenever the object is visible.
+Measurements carry seeded Gaussian noise (standard deviation 1 cm for distances, 0.03 rad for
+angles, 0.4 cm per axis for hand differences; three times that for objects seen in the periphery
+of the view, i.e. every object but the gaze object, which the head keeps centred in both images)
+and are smoothed by an exponential filter (weight 0.5 on the new measurement). The noise does
+not grow with distance, so that one motion is measured equally well along its length. While an
+object is out of view its last filtered values are held (from a noisy prior map at reset if it
+has never been in view); when it comes back into view (or the head turns to it,
+:meth:`Sensor.look`) the filter restarts from a fresh measurement, so no stale value is logged
+once the object is in view. With ``noise=False`` the features are exact (no noise, no
+smoothing) whenever the object is visible.
 """
 
 from __future__ import annotations
@@ -39,10 +43,12 @@ FOV = float(np.deg2rad(60.0))
 MAX_RANGE = 6.0
 """Maximum sensing range (m)."""
 FEATURE_SUFFIXES = ("dist", "angle", "dx", "dy", "dz")
-SIGMA_DIST = (0.5, 0.01)
-SIGMA_ANGLE = 0.01
-SIGMA_HAND = (0.3, 0.01)
+SIGMA_DIST = (1.0, 0.0)
+SIGMA_ANGLE = 0.03
+SIGMA_HAND = (0.4, 0.0)
 ALPHA = 0.5
+PERIPHERAL = 3.0
+"""Noise factor of objects measured in the periphery of the view (not the gaze object)."""
 RAY_STANDOFF = 0.03
 
 
@@ -142,31 +148,43 @@ class Sensor:
             out[o] = bool(los[o] and abs(rel) <= FOV and rng <= MAX_RANGE)
         return out
 
-    def _measure(self, v: np.ndarray) -> np.ndarray:
+    def _measure(self, v: np.ndarray, obj: str | None = None) -> np.ndarray:
         if not self.noise:
             return v.copy()
+        k = 1.0 if obj is None or obj == self.gaze else PERIPHERAL
         z = v.copy()
-        z[0] = abs(z[0] + self.rng.normal(0.0, SIGMA_DIST[0] + SIGMA_DIST[1] * abs(v[0])))
-        z[1] = float(wrap(z[1] + self.rng.normal(0.0, SIGMA_ANGLE)))
+        z[0] = abs(z[0] + self.rng.normal(0.0, k * (SIGMA_DIST[0] + SIGMA_DIST[1] * abs(v[0]))))
+        z[1] = float(wrap(z[1] + self.rng.normal(0.0, k * SIGMA_ANGLE)))
         mag = float(np.linalg.norm(v[2:]))
-        z[2:] += self.rng.normal(0.0, SIGMA_HAND[0] + SIGMA_HAND[1] * mag, size=3)
+        z[2:] += self.rng.normal(0.0, k * (SIGMA_HAND[0] + SIGMA_HAND[1] * mag), size=3)
         return z
 
     def update(self) -> None:
         """Take one measurement of every visible object (call once per control step)."""
         truth = self.true_features()
+        was = self.visible
         self.visible = self.in_view()
         for o in OBJECTS:
             if not self.visible[o]:
                 continue
-            z = self._measure(truth[o])
-            if not self.noise:
-                self.values[o] = z
+            z = self._measure(truth[o], o)
+            if not self.noise or not was.get(o, False):
+                self.values[o] = z  # exact, or (re)acquired: the filter restarts
                 continue
             old = self.values[o]
             new = old + ALPHA * (z - old)
             new[1] = float(wrap(old[1] + ALPHA * float(wrap(z[1] - old[1]))))
             self.values[o] = new
+
+    def look(self) -> None:
+        """The head has just turned to a new gaze object: measure every object that came into
+        view (restarting its filter), so that the next logged row already holds it."""
+        truth = self.true_features()
+        was = self.visible
+        self.visible = self.in_view()
+        for o in OBJECTS:
+            if self.visible[o] and not was.get(o, False):
+                self.values[o] = self._measure(truth[o], o)
 
     def features(self) -> dict[str, float]:
         """The current sensed features as a column -> value dict."""

@@ -31,7 +31,7 @@ PHYSICS_HZ = 80
 """Default physics rate (Hz); each control step is PHYSICS_HZ / CONTROL_HZ physics steps."""
 V_MAX = 7.0
 """Largest forward speed (cm/s) accepted by :meth:`RedRoom.step`."""
-W_MAX = 0.30
+W_MAX = 2.0
 """Largest turn rate (rad/s) accepted by :meth:`RedRoom.step`."""
 HAND_MAX = 6.0
 """Largest hand speed per axis (cm/s) accepted by :meth:`RedRoom.step`."""
@@ -228,7 +228,10 @@ class RedRoom:
     def gaze(self, obj: str | None) -> None:
         if obj is not None and obj not in OBJECTS:
             raise ValueError(f"gaze must be one of {OBJECTS} or None, got {obj!r}")
+        changed = obj != self.sensor.gaze
         self.sensor.gaze = obj
+        if changed and self.sensing:
+            self.sensor.look()
 
     def arm_extended(self) -> bool:
         """Whether the hand is at the extended pose (within 2 cm)."""

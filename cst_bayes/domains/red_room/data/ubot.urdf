@@ -114,7 +114,7 @@
   </joint>
 
   <link name="hand">
-    <contact><lateral_friction value="0.5"/></contact>
+    <contact><lateral_friction value="1.5"/></contact>
     <inertial><mass value="0.3"/>
       <inertia ixx="0.0002" ixy="0" ixz="0" iyy="0.0002" iyz="0" izz="0.0002"/></inertial>
     <visual><origin xyz="-0.08 0 0" rpy="0 1.5708 0"/>
