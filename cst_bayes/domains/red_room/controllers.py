@@ -14,7 +14,7 @@ Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in 
    degrees; the demonstrations never need this. Skipped when the robot already stands on the
    normal (e.g. the switch right after driving through the entrance). Crossing the east wall
    (exploration only), the robot first drives to the doorway's axis.
-2. ``approach`` (``through`` for the entrance): a quick turn in place (2 rad/s) to face the
+2. ``approach`` (``through`` for the entrance): a quick turn in place (3 rad/s) to face the
    object, then a straight drive at constant speed, steering at the object, to arm's reach (for
    the entrance: until the robot stands inside the compartment). The last step of every motion
    is shortened so that it stops on its goal: no slow-down.
@@ -38,7 +38,7 @@ button or the switch is ``hand_extend`` then ``hand_forward``; pulling the handl
 Every controller is a generator of :class:`Command` that returns whether it succeeded; it
 reads the robot's pose from the simulator (perfect localisation) and fails on a timeout, when
 its target is not visible, or when the base is blocked (commanded forwards, not moving).
-Controllers run at the 8 Hz control rate. Speeds: 6 cm/s driving, 2 rad/s quick turns,
+Controllers run at the 8 Hz control rate. Speeds: 6 cm/s driving, 3 rad/s quick turns,
 0.25 rad/s other turns in place, 4 cm/s hand motion.
 """
 
@@ -68,7 +68,7 @@ W_NAV = 0.25
 """Turn rate of the navigation controllers when turning in place (rad/s)."""
 W_MAX_TRACK = 0.30
 """Largest turn rate while holding a bearing (rad/s)."""
-W_TURN = 2.0
+W_TURN = 3.0
 """Turn rate of the quick turn in place that starts the approach phase (rad/s)."""
 ALIGNED_MAX = 3.0
 """Farthest distance (m) along an object's normal at which the robot counts as aligned."""

@@ -177,13 +177,14 @@ class Sensor:
             self.values[o] = new
 
     def look(self) -> None:
-        """The head has just turned to a new gaze object: measure every object that came into
-        view (restarting its filter), so that the next logged row already holds it."""
+        """The head has just turned to a new gaze object: measure it and every object that
+        came into view afresh (restarting their filters), so that the next logged row already
+        holds them at the precision of their new place in the view."""
         truth = self.true_features()
         was = self.visible
         self.visible = self.in_view()
         for o in OBJECTS:
-            if self.visible[o] and not was.get(o, False):
+            if self.visible[o] and (o == self.gaze or not was.get(o, False)):
                 self.values[o] = self._measure(truth[o], o)
 
     def features(self) -> dict[str, float]:

@@ -31,7 +31,7 @@ PHYSICS_HZ = 80
 """Default physics rate (Hz); each control step is PHYSICS_HZ / CONTROL_HZ physics steps."""
 V_MAX = 7.0
 """Largest forward speed (cm/s) accepted by :meth:`RedRoom.step`."""
-W_MAX = 2.0
+W_MAX = 3.0
 """Largest turn rate (rad/s) accepted by :meth:`RedRoom.step`."""
 HAND_MAX = 6.0
 """Largest hand speed per axis (cm/s) accepted by :meth:`RedRoom.step`."""
