@@ -1,0 +1,195 @@
+"""The Red Room experiment end to end (Section 7): learn, demonstrate, segment, merge, report.
+
+:func:`run` learns the task by exploration and value iteration, records demonstrations of the
+learned controller sequence, segments and merges them into a skill tree with CST, and writes
+into a folder: the demonstrations as CSV with their config TOML (so ``cst-bayes segment`` and
+``cst-bayes tree`` can be rerun on them), ``tree.json``, ``summary.json``, ``table2.md`` and
+figures.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+__all__ = ["PAPER_TABLE2", "run"]
+
+PAPER_TABLE2 = (
+    ("A", "torso-button", "Align with the button."),
+    ("B", "torso-button", "Turn and approach the button."),
+    ("C", "hand-button", "Push the button."),
+    ("D", "torso-handle", "Align with the handle."),
+    ("E", "torso-handle", "Turn and approach the handle."),
+    ("F", "hand-handle", "Pull the handle."),
+    ("G", "torso-entrance", "Align with the entrance."),
+    ("H", "torso-entrance", "Turn and drive through the entrance."),
+    ("I", "torso-switch", "Approach the switch."),
+    ("J", "hand-switch", "Press the switch."),
+)
+"""The paper's Table 2: letter, abstraction, description."""
+
+
+def _write(path: Path, data: str | bytes) -> None:
+    from cst_bayes.cli import atomic_write
+
+    atomic_write(path, data)
+
+
+def _demo_segments(forest, name: str) -> list[tuple[int, int, str, int]]:
+    """``(start, end, abstraction, node id)`` of demonstration ``name``, in time order."""
+    out = []
+    for node in forest.nodes.values():
+        for ref in node.segments:
+            if ref.demo == name:
+                out.append((ref.start, ref.end, node.abstraction, node.id))
+    return sorted(out)
+
+
+def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cst_bayes.domains.red_room.render import draw_room, render_image
+    from cst_bayes.domains.red_room.sim import RedRoom
+    from cst_bayes.plotting import abstraction_colors, plot_chain
+
+    written = []
+    fig = plot_chain(chains[0], demos[0], library)
+    fig.suptitle(f"{demos[0].name}: segmented into {len(chains[0])} skills (cf. Figure 15)")
+    fig.savefig(out / "figure15.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    written.append("figure15.png")
+
+    fig, ax = plt.subplots(figsize=(8, 6))
+    draw_room(ax, door_open=True)
+    colors = abstraction_colors(library.names)
+    seen: set[str] = set()
+    for demo in demos:
+        frame = demo.frame
+        for start, end, abstraction, _ in _demo_segments(forest, demo.name):
+            label = abstraction if abstraction not in seen else None
+            seen.add(abstraction)
+            ax.plot(frame["x"].to_numpy()[start:end], frame["y"].to_numpy()[start:end],
+                    color=colors[abstraction], lw=1.2, label=label)
+    ax.set_title(f"{len(demos)} demonstrations, coloured by skill abstraction")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.savefig(out / "room_map.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    written.append("room_map.png")
+
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # constrained layout on a deep tree
+        fig = forest.plot()
+        fig.savefig(out / "tree.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    written.append("tree.png")
+
+    if render:
+        with RedRoom(seed=seed) as sim:
+            render_image(sim, out / "room.png", 640, 480)
+        written.append("room.png")
+    return written
+
+
+def run(
+    out: str | Path = "out",
+    n_demos: int = 5,
+    seed: int = 0,
+    render: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Run the Red Room experiment and write its outputs into ``out``.
+
+    Returns:
+        The summary (also written as ``summary.json``).
+    """
+    from cst_bayes.domains.red_room.config import red_room_config
+    from cst_bayes.domains.red_room.learning import learn_task
+    from cst_bayes.domains.red_room.recorder import record_demonstrations
+    from cst_bayes.tree import build_tree
+
+    say = progress or (lambda msg: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+
+    say("learning the task (exploration + value iteration)")
+    learning = learn_task(seed=seed)
+    say(f"  {learning.episodes} episodes, policy: {' -> '.join(learning.policy)}")
+
+    say(f"recording {n_demos} demonstrations at 8 Hz")
+    frames = record_demonstrations(n=n_demos, seed=seed, policy=learning.policy)
+    config = red_room_config(seed=seed)
+    _write(out / "config.toml", config.to_toml())
+    demos = []
+    for k, frame in enumerate(frames):
+        _write(out / f"demo{k}.csv", frame.to_csv(index=False))
+        demos.append(config.demonstration(frame, name=f"demo{k}"))
+
+    say("segmenting and merging (online MAP detector, then Eq. 12 vs Eq. 15)")
+    library = config.build_library()
+    chains: list = []
+    forest = build_tree(demos, library, config, method="online",
+                        progress=lambda name, chain: (chains.append(chain),
+                                                      say(f"  {name}: {len(chain)} skills")))
+    _write(out / "tree.json", forest.to_json(with_stats=False))
+
+    expected = [abstraction for _, abstraction, _ in PAPER_TABLE2]
+    tree_of_first = forest.tree_of(_demo_segments(forest, demos[0].name)[0][3])
+    rows = []
+    for demo, frame in zip(demos, frames, strict=True):
+        segs = _demo_segments(forest, demo.name)
+        merged = all(forest.tree_of(nid) == tree_of_first
+                     and len(forest.nodes[nid].demos) == len(demos) for *_, nid in segs)
+        rows.append({
+            "file": f"demo{len(rows)}.csv", "steps": len(frame),
+            "segments": [{"start": s, "end": e, "abstraction": a} for s, e, a, _ in segs],
+            "matches_table2": [a for _, _, a, _ in segs] == expected,
+            "merged": bool(merged),
+        })
+    appeared = [sum(1 for r in rows if len(r["segments"]) > i
+                    and r["segments"][i]["abstraction"] == a) for i, a in enumerate(expected)]
+    summary = {
+        "demonstrations": rows,
+        "tree": json.loads(forest.to_json(with_stats=False)),
+        "learning": {"episodes": learning.episodes,
+                     "episode_seconds": [round(float(s), 3) for s in learning.episode_seconds],
+                     "episode_sim_seconds": [round(float(s), 1)
+                                             for s in learning.episode_sim_seconds],
+                     "policy": list(learning.policy)},
+        "trees": len(forest.trees),
+        "skills": len(forest.nodes),
+        "table2_matches": int(sum(r["matches_table2"] for r in rows)),
+        "all_merged": bool(all(r["merged"] for r in rows)),
+        "replay": None,
+        "seconds": None,
+    }
+    say("figures")
+    summary["figures"] = _figures(out, forest, demos, chains, library, render, seed)
+
+    lines = ["# Table 2: the paper's skills beside ours", "",
+             f"{len(demos)} demonstrations; {summary['table2_matches']} match the paper's ten "
+             f"skills exactly; {len(forest.trees)} tree(s), {len(forest.nodes)} skills.", "",
+             "| # | abstraction (paper) | description | in how many demos (ours) |",
+             "|---|---|---|---|"]
+    for (letter, abstraction, text), count in zip(PAPER_TABLE2, appeared, strict=True):
+        lines.append(f"| {letter} | {abstraction} | {text} | {count} of {len(demos)} |")
+    _write(out / "table2.md", "\n".join(lines) + "\n")
+    summary["seconds"] = round(time.perf_counter() - t0, 1)
+    _write(out / "summary.json", json.dumps(summary, indent=1, default=float))
+    say(f"done in {summary['seconds']} s: {summary['table2_matches']}/{len(demos)} match Table 2,"
+        f" all merged: {summary['all_merged']}")
+    return summary
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    run(sys.argv[1] if len(sys.argv) > 1 else "out", progress=print)
