@@ -1,0 +1,38 @@
+"""CST on the Red Room: a demonstration segments into Table 2's ten skills; the experiment
+writes its outputs."""
+
+import json
+
+import pytest
+
+from cst_bayes.domains.red_room import record_demonstrations
+from cst_bayes.domains.red_room.config import red_room_config
+from cst_bayes.domains.red_room.experiment import PAPER_TABLE2, run
+from cst_bayes.segmentation import segment_demo
+
+
+@pytest.mark.slow
+def test_one_demonstration_segments_into_the_ten_skills_of_table2():
+    frame = record_demonstrations(n=1, seed=3)[0]
+    config = red_room_config(seed=0)
+    chain = segment_demo(config.demonstration(frame, name="demo"), config, method="online",
+                         with_merge=False)
+    assert chain.abstractions == [a for _, a, _ in PAPER_TABLE2]
+    # each skill boundary lies within 10 steps (1.25 s) of a controller-phase boundary
+    phases = frame["controller"].to_numpy()
+    boundaries = [t for t in range(1, len(phases)) if phases[t] != phases[t - 1]]
+    for cp in chain.changepoints:
+        assert min(abs(cp - b) for b in boundaries) <= 10, (cp, boundaries)
+
+
+@pytest.mark.slow
+def test_experiment_writes_its_outputs(tmp_path):
+    summary = run(tmp_path, n_demos=2, seed=0, render=True)
+    for name in ("summary.json", "table2.md", "tree.json", "config.toml", "demo0.csv",
+                 "demo1.csv", "figure15.png", "room_map.png", "room.png"):
+        assert (tmp_path / name).is_file(), name
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["learning"]["episodes"] == summary["learning"]["episodes"] >= 1
+    assert [d["steps"] for d in saved["demonstrations"]] == [
+        d["steps"] for d in summary["demonstrations"]]
+    assert "| A | torso-button |" in (tmp_path / "table2.md").read_text()
