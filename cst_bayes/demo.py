@@ -1,4 +1,7 @@
-"""The bundled demonstration (``./run demo``): the paper's Figure 5, segmented.
+"""``./run demo``: the Red Room experiment (default) or the paper's Figure 5, segmented.
+
+``python -m cst_bayes.demo`` runs :func:`cst_bayes.domains.red_room.experiment.run` into
+``out/``; ``--example figure5`` runs the small synthetic example below instead.
 
 A point robot goes through a door, to a key, then to a lock
 (:func:`cst_bayes.synthetic.point_robot`); three abstractions read its distance and bearing
@@ -14,7 +17,7 @@ writes into ``--out`` (default ``out/``):
 * ``demo.csv`` and ``config.toml``: the inputs, so that
   ``cst-bayes segment out/demo.csv --config out/config.toml`` reproduces ``chain.json``.
 
-Usage: ``python -m cst_bayes.demo [--out DIR] [--seed S] [--quiet]``.
+Usage: ``python -m cst_bayes.demo [--example red-room|figure5] [--out DIR] [--seed S] [--quiet]``.
 """
 
 from __future__ import annotations
@@ -154,13 +157,33 @@ def run(out: Path, seed: int = 0, quiet: bool = False) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cst_bayes.demo",
-                                     description="Segment the bundled Figure-5 demonstration.")
+                                     description="Run the Red Room experiment (default) or "
+                                                 "segment the Figure-5 example.")
+    parser.add_argument("--example", choices=("red-room", "figure5"), default="red-room")
     parser.add_argument("--out", default="out", help="output directory (default: out/)")
     parser.add_argument("--seed", type=int, default=0, help="the demonstration's seed")
     parser.add_argument("--quiet", action="store_true", help="print nothing")
     args = parser.parse_args(argv)
+    if args.example == "red-room":
+        return run_guarded(lambda a: _red_room(Path(a.out), a.seed, a.quiet), args,
+                           prog="cst_bayes.demo")
     return run_guarded(lambda a: run(Path(a.out), a.seed, a.quiet) and 0, args,
                        prog="cst_bayes.demo")
+
+
+def _red_room(out: Path, seed: int, quiet: bool) -> int:
+    import time
+
+    from cst_bayes.domains.red_room.experiment import run as run_red_room
+
+    t0 = time.perf_counter()
+    say = None if quiet else (lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}",
+                                                flush=True))
+    summary = run_red_room(out, n_demos=5, seed=seed, render=True, progress=say)
+    if not quiet:
+        print(f"wrote {out}/summary.json, table2.md, tree.json, demo*.csv, config.toml and "
+              f"figures ({', '.join(summary['figures'])})")
+    return 0
 
 
 if __name__ == "__main__":

@@ -250,7 +250,7 @@ def test_console_script_entry_point(inputs):
 def test_demo_writes_chain_plot_and_report(tmp_path, capsys):
     from cst_bayes import demo
 
-    assert demo.main(["--out", str(tmp_path / "out"), "--seed", "0"]) == 0
+    assert demo.main(["--example", "figure5", "--out", str(tmp_path / "out"), "--seed", "0"]) == 0
     stdout = capsys.readouterr().out
     out = tmp_path / "out"
     assert sorted(p.name for p in out.iterdir()) == sorted(

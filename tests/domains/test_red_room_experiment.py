@@ -36,3 +36,11 @@ def test_experiment_writes_its_outputs(tmp_path):
     assert [d["steps"] for d in saved["demonstrations"]] == [
         d["steps"] for d in summary["demonstrations"]]
     assert "| A | torso-button |" in (tmp_path / "table2.md").read_text()
+
+
+def test_red_room_subcommand_rejects_bad_arguments(capsys):
+    from cst_bayes.cli import main
+
+    assert main(["red-room", "--demos", "0", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--demos" in err[0]

@@ -15,7 +15,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_TABLE2", "run"]
+__all__ = ["PAPER_TABLE2", "MERGE_PRIOR", "run"]
+
+MERGE_PRIOR: dict[str, float] = {"sigma2_v": 40.0**2, "beta_v": 1000.0}
+"""The merge model's noise prior used here instead of the paper's flat one (sigma2_v = 500^2,
+beta_v = 1e-6; docs/red_room.md).
+
+With a flat prior each hypothesis fits its own noise variance, and Eq. 15's block basis (twice
+the weights) fits two 250-step drive-through segments so much more tightly that "separate" won
+by 50-330 nats on every measured pair: the torso-entrance skills never merged (seed 0: one tree
+of 39 skills). An informative prior judges both hypotheses against the same expected noise.
+Measured on three pairs of the seed-0 demonstrations, merged minus separate log evidence for
+each of the ten skills: flat prior, skill H fails on 3 of 3 pairs and A, D, G on some;
+sigma2_v = 10^2 (beta_v 1000), A fails on 2 of 3 pairs; 20^2, on 1 of 3; 40^2 and 80^2, all ten
+skills merge on all three pairs."""
 
 PAPER_TABLE2 = (
     ("A", "torso-button", "Align with the button."),
@@ -126,7 +139,7 @@ def run(
 
     say(f"recording {n_demos} demonstrations at 8 Hz")
     frames = record_demonstrations(n=n_demos, seed=seed, policy=learning.policy)
-    config = red_room_config(seed=seed)
+    config = red_room_config(seed=seed, merge=MERGE_PRIOR)
     _write(out / "config.toml", config.to_toml())
     demos = []
     for k, frame in enumerate(frames):

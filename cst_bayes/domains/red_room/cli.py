@@ -1,0 +1,41 @@
+"""``cst-bayes red-room``: the Red Room experiment from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _run(args: argparse.Namespace) -> int:
+    from cst_bayes.domains.red_room.experiment import run
+    from cst_bayes.errors import ConfigError
+
+    if args.demos < 1:
+        raise ConfigError(f"--demos must be >= 1, got {args.demos}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    summary = run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
+                  progress=None if args.quiet else say)
+    if not args.quiet:
+        print(f"{summary['table2_matches']}/{args.demos} demonstrations match Table 2; "
+              f"{summary['skills']} skills in {summary['trees']} tree(s); outputs in {args.out}")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``red-room`` subcommand."""
+    p = subparsers.add_parser(
+        "red-room", help="learn the Red Room task, record demonstrations, build the skill tree",
+        description="Learn the Red Room task (Section 7), record demonstrations of the learned "
+                    "controller sequence, segment and merge them with CST, and write "
+                    "summary.json, table2.md, the demonstrations and figures into --out.")
+    p.add_argument("--demos", type=int, default=5, help="number of demonstrations (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="seed of learning and demonstrations")
+    p.add_argument("--out", default="out", help="output directory (default out/)")
+    p.add_argument("--render", action="store_true", help="also render the room (TinyRenderer)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=_run)
