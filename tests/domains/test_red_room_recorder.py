@@ -62,20 +62,19 @@ def test_demonstration_follows_the_10_skills(demo: pd.DataFrame) -> None:
     acts_hand = demo[["act_hand_dx", "act_hand_dy", "act_hand_dz"]]
     assert (acts_hand[~hand] == 0.0).all().all()
     assert (demo[["act_v", "act_w"]][hand] == 0.0).all().all()
-    # distinct motions: aligns drive (forwards or in reverse) holding the object's bearing;
-    # approaches turn quickly to face it, then drive straight at it
+    # distinct motions: aligns back away holding the object's bearing, then turn quickly to
+    # face it; approaches drive straight at it
     for obj in ("button", "handle", "entrance"):
         phase = "through" if obj == "entrance" else "approach"
         app = demo[demo["controller"] == f"navigate_{obj}:{phase}"]
         ali = demo[demo["controller"] == f"navigate_{obj}:align"]
-        assert (ali["act_v"].abs() > 0).all()
-        assert np.ptp(ali[f"torso_{obj}_angle"].to_numpy()[2:]) < 0.5  # held (noisy sensing)
-        turn = app["act_v"] == 0
-        assert 0 < turn.sum() <= 10 and not turn.iloc[turn.sum():].any()
-        drive = app[~turn]
-        assert (drive["act_v"] > 0).all()
-        assert drive[f"torso_{obj}_angle"].iloc[2:].abs().max() < 0.2
-        assert drive["act_w"].abs().max() < 0.1
+        assert (ali["act_v"] < 0).all()
+        hold = ali[ali["act_w"].abs() < 0.5]
+        assert len(ali) - len(hold) <= 3
+        assert np.ptp(hold[f"torso_{obj}_angle"].to_numpy()) < 0.5  # held (noisy sensing)
+        assert (app["act_v"] > 0).all()
+        assert app[f"torso_{obj}_angle"].iloc[2:].abs().max() < 0.2
+        assert app["act_w"].abs().max() < 0.3
     for label in LABELS:  # every phase lasts a while (at least 1 s)
         assert (demo["controller"] == label).sum() >= 8, label
 
@@ -99,7 +98,7 @@ def test_run_policy_replays_torso_and_hand_skills() -> None:
 
         ok, rows = run_policy(sim, "torso", drive, lambda r: r["torso_button_dist"] <= 49.0,
                               max_steps=400, gaze="button", label="replay")
-        assert ok and 40 < len(rows) < 200
+        assert ok and 40 < len(rows) < 300
         assert (rows["motor_mode"] == "torso").all() and (rows["controller"] == "replay").all()
         assert np.allclose(np.diff(rows["t"]), 0.125)
         assert sim.location() == "button"

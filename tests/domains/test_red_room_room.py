@@ -79,7 +79,7 @@ def test_button_needs_enough_force(sim: RedRoom) -> None:
 
     def push(newtons: float, seconds: float = 2.0) -> None:
         for _ in range(int(seconds * sim.physics_hz)):
-            bc.applyExternalForce(sim.room, BUTTON_LINK, [0, newtons, 0], point, bc.WORLD_FRAME)
+            bc.applyExternalForce(sim.room, BUTTON_LINK, [newtons, 0, 0], point, bc.WORLD_FRAME)
             bc.stepSimulation()
             sim.logic.update()
 

@@ -64,16 +64,20 @@ MERGE: dict[str, Any] = {"order": 5, "delta": 1e-4, "sigma2_v": 500.0**2, "beta_
 """The merge settings (the paper's Section 7 values)."""
 
 
+DISTANCE_SCALE = 2.0
+"""Distances and hand differences are declared over ``[-s D, s D]`` with ``s`` this scale."""
+
+
 def torso_ranges() -> dict[str, tuple[tuple[float, float], tuple[float, float]]]:
-    """Declared (distance cm, angle rad) ranges of each torso abstraction: ``[-D, D]`` and
+    """Declared (distance cm, angle rad) ranges of each torso abstraction: ``[-2D, 2D]`` and
     ``[-2 pi, 2 pi]``."""
-    d = WORLD_DIAGONAL
+    d = DISTANCE_SCALE * WORLD_DIAGONAL
     return {o: ((-d, d), (-2 * math.pi, 2 * math.pi)) for o in OBJECTS}
 
 
 def hand_ranges() -> dict[str, tuple[tuple[float, float], ...]]:
-    """Declared (dx, dy, dz) ranges (cm) of each hand abstraction: ``[-D, D]`` each."""
-    d = WORLD_DIAGONAL
+    """Declared (dx, dy, dz) ranges (cm) of each hand abstraction: ``[-2D, 2D]`` each."""
+    d = DISTANCE_SCALE * WORLD_DIAGONAL
     return {o: ((-d, d),) * 3 for o in TOUCHABLE}
 
 

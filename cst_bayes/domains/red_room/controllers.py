@@ -3,25 +3,29 @@
 Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases,
 "aligning the robot with the normal of the target object, then moving toward that feature":
 
-1. ``align``: drive, forwards or in reverse, holding the object at the bearing it has when the
-   controller starts (a deviated pursuit: the head fixates the object and the base keeps it at
-   a constant angle), until the robot reaches the object's normal. Holding the bearing, the
-   distance to the object changes at a constant rate and the azimuth about it monotonically,
-   so the robot meets the normal at a distance fixed by its start (see
-   :func:`hold_bearing_plan`); the direction is the one that turns the azimuth toward the
-   normal. If the current bearing cannot reach the normal (too close to the heading axis, or it
-   would meet the normal too near or too far), the robot first turns in place to hold 45
-   degrees; the demonstrations never need this. Skipped when the robot already stands on the
-   normal (e.g. the switch right after driving through the entrance). Crossing the east wall
-   (exploration only), the robot first drives to the doorway's axis.
-2. ``approach`` (``through`` for the entrance): a quick turn in place (3 rad/s) to face the
-   object, then a straight drive at constant speed, steering at the object, to arm's reach (for
-   the entrance: until the robot stands inside the compartment). The last step of every motion
-   is shortened so that it stops on its goal: no slow-down.
+1. ``align``: drive (in reverse in the demonstrations: the robot backs away from the wall it
+   faces) holding the object at the bearing it has when the controller starts (a deviated
+   pursuit: the head fixates the object, the base keeps it at a constant angle, steering the
+   angle slowly so that the robot meets the object's normal at its pre-approach distance),
+   then, a step before the normal, turn quickly (:data:`W_TURN`) to face the object while still
+   moving, the speed scaled so that the distance keeps changing at the same rate. Holding the
+   bearing, the distance changes at a constant rate and the azimuth about the object
+   monotonically (:func:`hold_bearing_plan`); the direction is the one that turns the azimuth
+   toward the normal. If the current bearing cannot reach the normal (too close to the heading
+   axis, or it would meet the normal too near or too far), the robot first turns in place to
+   hold 45 degrees; the demonstrations never need this. Skipped when the robot already stands
+   on the normal (e.g. the switch right after driving through the entrance). Crossing the east
+   wall (exploration only), the robot first drives to the doorway's axis.
+2. ``approach`` (``through`` for the entrance): drive straight at the object at constant speed
+   (:data:`APPROACH_SPEED`), steering at it, to arm's reach (for the entrance: until the robot
+   stands inside the compartment); if the align phase was skipped and the robot does not face
+   the object, a quick turn in place comes first. The last step of every motion is shortened so
+   that it stops on its goal: no slow-down.
 
-Each phase is thus one motion at one speed whose return (time to go) is an affine function of
-the object's distance (and angle) in that phase: the shape CST's value regression fits with a
-single segment per phase (docs/red_room.md).
+So in the object's (distance, angle) coordinates each phase is one motion whose return (time
+to go) is an affine function of the distance, and the phases meet where the distance stops
+growing and starts falling: the shape CST's value regression fits with one segment per phase,
+with a sharp changepoint between them (docs/red_room.md).
 
 While a navigation controller runs, the head fixates its target (``sim.gaze``); while a hand
 controller runs, the head fixates the object the robot is at.
@@ -38,8 +42,9 @@ button or the switch is ``hand_extend`` then ``hand_forward``; pulling the handl
 Every controller is a generator of :class:`Command` that returns whether it succeeded; it
 reads the robot's pose from the simulator (perfect localisation) and fails on a timeout, when
 its target is not visible, or when the base is blocked (commanded forwards, not moving).
-Controllers run at the 8 Hz control rate. Speeds: 6 cm/s driving, 3 rad/s quick turns,
-0.25 rad/s other turns in place, 4 cm/s hand motion.
+Controllers run at the 8 Hz control rate. Speeds: 7 cm/s in the align phases and through the
+entrance, 5 cm/s approaching the button and the handle, 2.5 cm/s approaching the switch,
+6 rad/s quick turns, 0.25 rad/s other turns in place, 4 cm/s hand motion.
 """
 
 from __future__ import annotations
@@ -51,7 +56,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cst_bayes.domains.red_room.robot import EXTENDED, RETRACTED
-from cst_bayes.domains.red_room.room import DOOR_Y, OBJECT_SPECS, OBJECTS, ROOM_X, WALL_T
+from cst_bayes.domains.red_room.room import (
+    COMPARTMENT_X,
+    COMPARTMENT_Y,
+    DOOR_Y,
+    OBJECT_SPECS,
+    OBJECTS,
+    ROOM_X,
+    ROOM_Y,
+    WALL_T,
+)
 from cst_bayes.domains.red_room.sensing import wrap
 
 if TYPE_CHECKING:
@@ -59,17 +73,27 @@ if TYPE_CHECKING:
 
 __all__ = [
     "Command", "ControllerResult", "CONTROLLERS", "HAND_PRIMITIVES", "HAND_LABELS",
-    "run_controller", "controller_factory", "V_NAV", "W_NAV", "EXTEND_SPEED", "HAND_SPEED",
+    "run_controller", "controller_factory", "V_NAV", "APPROACH_SPEED", "W_NAV", "EXTEND_SPEED",
+    "HAND_SPEED", "hold_bearing_plan", "landing_radius", "BearingPlan",
 ]
 
-V_NAV = 6.0
-"""Cruise speed of the navigation controllers (cm/s)."""
+V_NAV = 7.0
+"""Speed of the align phases and of driving through the entrance (cm/s)."""
+APPROACH_SPEED: dict[str, float] = {"button": 5.0, "handle": 5.0, "entrance": 7.0,
+                                    "switch": 2.5}
+"""Speed (cm/s) of each object's approach phase (``through`` for the entrance). Approaching an
+object to act on it is slower than the align phases; driving through the doorway is not; the
+switch, in the confined compartment, is approached slowest, so that the change of speed marks
+where driving through the entrance ends (the two phases drive straight along the same line)."""
 W_NAV = 0.25
 """Turn rate of the navigation controllers when turning in place (rad/s)."""
 W_MAX_TRACK = 0.30
 """Largest turn rate while holding a bearing (rad/s)."""
-W_TURN = 3.0
+W_TURN = 6.0
 """Turn rate of the quick turn in place that starts the approach phase (rad/s)."""
+TURN_DONE = 0.15
+"""Heading error (rad) at which the quick turn that ends the align phase stops (a smaller one
+would make the robot overshoot and correct; the approach steers out the rest)."""
 ALIGNED_MAX = 3.0
 """Farthest distance (m) along an object's normal at which the robot counts as aligned."""
 EXTEND_SPEED = 4.0
@@ -283,7 +307,8 @@ def hold_bearing_plan(rho: float, psi: float, alpha: float, reach: float,
         psi: the robot's azimuth about the object, from its normal (rad, counter-clockwise).
         alpha: the object's current bearing (rad, positive left).
         reach: the object's reach distance (m).
-        rho_max: the farthest acceptable meeting distance (m).
+        rho_max: the farthest acceptable meeting distance (m): the robot must stay clear of
+            the walls (:func:`_free_along_normal`).
     """
     margin = np.deg2rad(10.0)
     ok_axis = margin < abs(alpha) < np.pi / 2 - margin or np.pi / 2 + margin < abs(alpha) < (
@@ -298,37 +323,110 @@ def hold_bearing_plan(rho: float, psi: float, alpha: float, reach: float,
     return BearingPlan(bearing, 1, float(rho * np.exp(psi / np.tan(bearing))), True)
 
 
+def _inside(xy: np.ndarray, margin: float) -> bool:
+    room = margin <= xy[0] <= ROOM_X - margin and margin <= xy[1] <= ROOM_Y - margin
+    comp = (COMPARTMENT_X[0] + margin <= xy[0] <= COMPARTMENT_X[1] - margin
+            and COMPARTMENT_Y[0] + margin <= xy[1] <= COMPARTMENT_Y[1] - margin)
+    door = ROOM_X - margin <= xy[0] <= COMPARTMENT_X[0] + margin and (
+        DOOR_Y[0] + margin <= xy[1] <= DOOR_Y[1] - margin)
+    return room or comp or door
+
+
+def _free_along_normal(spec, margin: float = 0.25) -> float:
+    """The farthest distance (m) along an object's normal at which the robot still stands
+    ``margin`` clear of the walls."""
+    n = np.asarray(spec.normal)
+    best = spec.reach
+    for rho in np.arange(spec.reach, 4.0, 0.01):
+        if not _inside(np.asarray(spec.marker[:2]) + rho * n, margin):
+            break
+        best = float(rho)
+    return best
+
+
 def _rotate_to_bearing(sim: RedRoom, spec, bearing: float, label: str, dog: _Watchdog,
-                       rate: float) -> Generator[Command, None, None]:
+                       rate: float, tol: float = 0.004) -> Generator[Command, None, None]:
     """Turn in place at the constant ``rate`` until the object is at ``bearing`` (the last step
     shortened to land on it). The bearing moves monotonically from its current value to
     ``bearing`` without passing behind the robot (no wrap at +-pi)."""
     while True:
         _, _, alpha = _polar(sim, spec)
         e = bearing - alpha  # turning by -e (right for e > 0) brings alpha to bearing
-        if abs(e) < 0.004:
+        if abs(e) < tol:
             return
         w = -float(np.sign(e)) * min(rate, abs(e) / DT)
         dog.check(0.0)
         yield _torso(0.0, w, label)
 
 
+def landing_radius(pos: np.ndarray, heading: float, spec, direction: int) -> float | None:
+    """The signed radius (m) of the constant-curvature arc, driven in ``direction``, that
+    turns the robot to face ``spec``'s object along its normal and ends on the normal; None if
+    no such arc turns the right way.
+
+    A unicycle moving at speed ``v`` with turn rate ``w`` follows a circle of signed radius
+    ``r = v / w``; after a heading change ``D`` it has moved by
+    ``r (sin(h + D) - sin h, cos h - cos(h + D))``, and the end lies on the normal when the
+    cross product of that end's offset from the marker with the normal vanishes: a linear
+    equation in ``r``.
+    """
+    marker = np.asarray(spec.marker[:2])
+    n = np.asarray(spec.normal)
+    turn = float(wrap(spec.facing - heading))
+    if abs(turn) < 1e-3:
+        return None
+    c = np.array([np.sin(heading + turn) - np.sin(heading),
+                  np.cos(heading) - np.cos(heading + turn)])
+    cross_c = float(c[0] * n[1] - c[1] * n[0])
+    if abs(cross_c) < 1e-9:
+        return None
+    rel = pos - marker
+    r = -float(rel[0] * n[1] - rel[1] * n[0]) / cross_c
+    # w = v / r must turn toward the facing heading
+    if np.sign(direction / r) != np.sign(turn):
+        return None
+    return r
+
+
 def _hold_bearing(sim: RedRoom, spec, plan: BearingPlan, label: str, dog: _Watchdog
                   ) -> Generator[Command, None, None]:
     """Drive at :data:`V_NAV` (forwards or in reverse) holding the object at the plan's
-    bearing until the robot meets the object's normal (the last step shortened to stop on
-    it)."""
+    bearing, then turn quickly (:data:`W_TURN`) to face the object while still moving, the
+    speed scaled so that the distance keeps changing at the hold's rate (``v cos(alpha)``
+    constant while ``|alpha| < 90`` degrees); the turn starts when its small arc would end on
+    the object's normal (:func:`landing_radius`), or on the normal. The last step of each part
+    is shortened to stop on its goal."""
     v = plan.direction * V_NAV / 100
+    turning = False
+    target = plan.bearing
     while True:
         rho, psi, alpha = _polar(sim, spec)
-        rate = v * np.sin(alpha) / rho  # d psi / dt
-        if abs(psi) < 0.001 or psi * rate > 0 or rho < spec.reach + 0.05:
+        pos, th = _pose_m(sim)
+        if abs(np.log(spec.pre / rho)) > 0.03:  # steer the bearing to meet the normal at pre
+            base = float(np.arctan(psi / np.log(spec.pre / rho)))
+            target = min((base, base + np.pi, base - np.pi), key=lambda b: abs(b - plan.bearing))
+        if not turning:
+            r = landing_radius(pos, th, spec, plan.direction)
+            rate = v * np.sin(alpha) / rho  # d psi / dt
+            on_normal = abs(psi) < 0.001 or psi * rate > 0 or rho < spec.reach + 0.05
+            turning = on_normal or (r is not None and abs(r) <= abs(v) / W_TURN)
+            if not turning:
+                scale = min(1.0, abs(psi) / (abs(rate) * DT))
+                w = v * np.sin(target) / rho + 2.0 * float(wrap(alpha - target))
+                dog.check(abs(v) * 100 * scale)
+                yield _torso(v * 100 * scale,
+                             float(np.clip(w, -W_MAX_TRACK, W_MAX_TRACK)) * scale, label)
+                continue
+        turn = float(wrap(spec.facing - th))
+        if abs(turn) < TURN_DONE:
             return
-        scale = min(1.0, abs(psi) / (abs(rate) * DT))
-        w = v * np.sin(plan.bearing) / rho + 2.0 * float(wrap(alpha - plan.bearing))
-        dog.check(abs(v) * 100 * scale)
-        yield _torso(v * 100 * scale, float(np.clip(w, -W_MAX_TRACK, W_MAX_TRACK)) * scale,
-                     label)
+        va = v
+        if abs(target) < np.pi / 2 and abs(alpha) < np.pi / 2:
+            va = v * np.cos(target) / np.cos(alpha)
+        wa = float(np.sign(turn)) * W_TURN * abs(va) / abs(v)
+        scale = min(1.0, abs(turn) / (abs(wa) * DT))
+        dog.check(abs(va) * 100 * scale)
+        yield _torso(va * 100 * scale, wa * scale, label)
 
 
 def navigate(sim: RedRoom, obj: str) -> Gen:
@@ -344,13 +442,15 @@ def navigate(sim: RedRoom, obj: str) -> Gen:
         for pt in _waypoints(pos, spec.pre_xy)[:-1]:  # crossing the east wall: the doorway
             yield from _go_to(sim, pt, align, dog, final=False)
         if not _aligned(sim, obj):
-            plan = hold_bearing_plan(*_polar(sim, spec), spec.reach)
+            plan = hold_bearing_plan(*_polar(sim, spec), spec.reach, _free_along_normal(spec))
             if plan.rotate:
                 yield from _rotate_to_bearing(sim, spec, plan.bearing, align, dog, W_NAV)
             yield from _hold_bearing(sim, spec, plan, align, dog)
     label = f"navigate_{obj}:{'through' if obj == 'entrance' else 'approach'}"
+    speed = APPROACH_SPEED[obj]
     dog = _Watchdog(sim, 90.0)
-    yield from _rotate_to_bearing(sim, spec, 0.0, label, dog, W_TURN)
+    # facing the object already (the align phase ends so), unless the align was skipped
+    yield from _rotate_to_bearing(sim, spec, 0.0, label, dog, W_TURN, tol=TURN_DONE)
     marker = np.asarray(spec.marker[:2])
     n = np.asarray(spec.normal)
     while True:
@@ -360,8 +460,8 @@ def navigate(sim: RedRoom, obj: str) -> Gen:
             break
         d = marker - pos
         e = float(wrap(np.arctan2(d[1], d[0]) - th))
-        v = min(V_NAV, remaining * 100 / DT)  # constant speed; the last step lands on reach
-        w = float(np.clip(1.5 * e, -W_NAV, W_NAV)) * v / V_NAV
+        v = min(speed, remaining * 100 / DT)  # constant speed; the last step lands on reach
+        w = float(np.clip(1.5 * e, -W_NAV, W_NAV)) * v / speed
         dog.check(v)
         yield _torso(v, w, label)
     return "ok"

@@ -4,13 +4,12 @@ The room is 355 cm x 245 cm. Room frame: origin at the inner south-west corner, 
 355 cm side, y along the 245 cm side, z up; the floor is z = 0. Internally pybullet works in
 metres; everything this package logs is in centimetres (distances) and radians (angles).
 
-Layout (all on the walls, as in Figure 14): the start pose is near the south-west corner; the
-*button* and the *handle* are on the north wall, 70 cm apart (1 m and 1.7 m from the west
-wall); the *door* is in the east wall; behind it is a compartment (120 cm deep) whose far wall
-carries the *switch*. The placement is chosen so that each navigation controller's two phases
-are single motions (see :mod:`.controllers`): from the button the robot backs away holding the
-handle at its bearing, from the handle it backs toward the doorway's axis holding the entrance
-at its bearing. The mechanisms are real joints
+Layout: the start pose is left of the room's centre; the *button*, the *handle* and the *door*
+are on the east wall, 70 cm apart (at y = 205, 135 and 65 cm); behind the door is a
+compartment (120 cm deep) whose far wall carries the *switch*. The placement (all three on one
+wall, each object ahead of the robot when it finishes at the previous one) lets every align
+phase be one motion, backing away from the wall (see :mod:`.controllers`); Figure 14 of the
+paper has the button and handle on other walls. The mechanisms are real joints
 of one fixed-base multibody whose base is the (compound) set of walls:
 
 * button: a plate on a prismatic joint pushed into the wall (2 cm travel) against a spring
@@ -51,15 +50,15 @@ WALL_T = 0.05
 """Wall thickness (m)."""
 WALL_H = 0.90
 """Wall height (m)."""
-DOOR_Y = (0.40, 1.10)
+DOOR_Y = (0.30, 1.00)
 """The doorway's extent along y in the east wall (m): 70 cm wide."""
 COMPARTMENT_X = (ROOM_X + WALL_T, 4.80)
 """The compartment's inner extent along x (m)."""
-COMPARTMENT_Y = (0.15, 1.35)
+COMPARTMENT_Y = (0.05, 1.25)
 """The compartment's inner extent along y (m)."""
-START_POSE = (0.55, 0.45, float(np.pi / 8))
-"""Nominal start pose (x m, y m, heading rad): near the south-west corner, facing east-north-east
-(the button 55 degrees to its left)."""
+START_POSE = (2.00, 1.40, -0.646)
+"""Nominal start pose (x m, y m, heading rad): left of the room's centre, facing south-east
+(the button about 60 degrees to its left)."""
 ROOM_GROUP = 1
 """Collision group of the room and floor (rays use it as their mask)."""
 
@@ -111,12 +110,12 @@ BUTTON_LINK, HANDLE_LINK, DOOR_LINK, SWITCH_LINK = 0, 1, 2, 3
 _DOOR_MID = 0.5 * (DOOR_Y[0] + DOOR_Y[1])
 
 OBJECT_SPECS: dict[str, ObjectSpec] = {
-    "button": ObjectSpec("button", (1.00, ROOM_Y - 0.02, 0.62), (0.0, -1.0), 0.48, 0.98,
+    "button": ObjectSpec("button", (ROOM_X - 0.02, 2.05, 0.62), (-1.0, 0.0), 0.48, 2.09,
                          BUTTON_LINK),
-    "handle": ObjectSpec("handle", (1.70, ROOM_Y - 0.075, 0.535), (0.0, -1.0), 0.425, 0.925,
+    "handle": ObjectSpec("handle", (ROOM_X - 0.075, 1.35, 0.535), (-1.0, 0.0), 0.425, 1.525,
                          HANDLE_LINK),
     "entrance": ObjectSpec("entrance", (ROOM_X + WALL_T + 0.35, _DOOR_MID, 0.45), (-1.0, 0.0),
-                           0.13, 1.20, DOOR_LINK),
+                           0.13, 2.665, DOOR_LINK),
     "switch": ObjectSpec("switch", (COMPARTMENT_X[1] - 0.02, _DOOR_MID, 0.62), (-1.0, 0.0),
                          0.48, 0.98, SWITCH_LINK),
 }
@@ -189,9 +188,9 @@ def build_room(bc: Client) -> int:
     door_half = (WALL_T / 2 - 0.005, (DOOR_Y[1] - DOOR_Y[0]) / 2 - 0.01, 0.44)
     links = [
         # (half extents, centre, joint axis, mass, colour)
-        ((0.05, 0.01, 0.05), (b.marker[0], b.marker[1] + 0.01, b.marker[2]), (0, 1, 0), 0.2,
+        ((0.01, 0.05, 0.05), (b.marker[0] + 0.01, b.marker[1], b.marker[2]), (1, 0, 0), 0.2,
          (1.0, 0.85, 0.1, 1)),
-        ((0.08, 0.075, 0.015), h.marker, (0, 0, -1), 0.2, (0.1, 0.6, 0.1, 1)),
+        ((0.075, 0.08, 0.015), h.marker, (0, 0, -1), 0.2, (0.1, 0.6, 0.1, 1)),
         (door_half, (ROOM_X + WALL_T / 2, _DOOR_MID, door_half[2] + 0.02), (0, 0, 1), 2.0,
          (0.45, 0.3, 0.15, 1)),
         ((0.01, 0.05, 0.05), (s.marker[0] + 0.01, s.marker[1], s.marker[2]), (1, 0, 0), 0.2,

@@ -43,10 +43,10 @@ FOV = float(np.deg2rad(60.0))
 MAX_RANGE = 6.0
 """Maximum sensing range (m)."""
 FEATURE_SUFFIXES = ("dist", "angle", "dx", "dy", "dz")
-SIGMA_DIST = (1.0, 0.0)
-SIGMA_ANGLE = 0.03
-SIGMA_HAND = (0.4, 0.0)
-ALPHA = 0.5
+SIGMA_DIST = (0.6, 0.0)
+SIGMA_ANGLE = 0.018
+SIGMA_HAND = (0.25, 0.0)
+ALPHA = 1.0
 PERIPHERAL = 3.0
 """Noise factor of objects measured in the periphery of the view (not the gaze object)."""
 RAY_STANDOFF = 0.03

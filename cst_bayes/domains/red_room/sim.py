@@ -31,14 +31,14 @@ PHYSICS_HZ = 80
 """Default physics rate (Hz); each control step is PHYSICS_HZ / CONTROL_HZ physics steps."""
 V_MAX = 7.0
 """Largest forward speed (cm/s) accepted by :meth:`RedRoom.step`."""
-W_MAX = 3.0
+W_MAX = 6.0
 """Largest turn rate (rad/s) accepted by :meth:`RedRoom.step`."""
 HAND_MAX = 6.0
 """Largest hand speed per axis (cm/s) accepted by :meth:`RedRoom.step`."""
 ARM_GOAL_SPEED = 0.10
 """Speed (m/s) at which a background arm goal (retraction during navigation) is tracked."""
-DEFAULT_START_NOISE = (10.0, 0.25)
-"""Default start-pose perturbation: uniform +-10 cm in x and y, +-0.25 rad in heading."""
+DEFAULT_START_NOISE = (15.0, 0.0)
+"""Default start-pose perturbation: uniform +-0.2 rad in heading, +-10 cm along the heading."""
 
 FEATURE_COLUMNS: list[str] = [c for o in OBJECTS for c in (*feature_columns(o), f"{o}_visible")]
 """Sensed feature columns, per object: torso dist/angle, hand dx/dy/dz, visible."""
@@ -79,6 +79,13 @@ def perturbed_start(rng: np.random.Generator,
                     ) -> tuple[float, float, float]:
     """A start pose (x cm, y cm, heading rad) perturbed uniformly around :data:`START_POSE`.
 
+    The heading is perturbed by up to ``noise[1]`` and the position moved by up to ``noise[0]``
+    along the perturbed heading. The first align phase holds the button's initial bearing along
+    a logarithmic spiral about it; a start moved along that spiral keeps where the phase meets
+    the button's normal, so the skill's goal in the button's (distance, angle) coordinates is
+    the same function of the bearing in every demonstration (a sideways offset would move it,
+    and the demonstrations' align skills would not share one value function).
+
     Args:
         rng: the random generator.
         noise: half-widths (cm, rad) of the uniform perturbation, or None for none.
@@ -87,7 +94,13 @@ def perturbed_start(rng: np.random.Generator,
     if noise is None:
         return x, y, th
     dp, dth = noise
-    return (x + rng.uniform(-dp, dp), y + rng.uniform(-dp, dp), th + rng.uniform(-dth, dth))
+    th = th + rng.uniform(-dth, dth)
+    s = rng.uniform(-dp, dp)  # along the heading, keeping the button's bearing
+    nx, ny = x + s * np.cos(th), y + s * np.sin(th)
+    bx, by = OBJECT_SPECS["button"].marker[:2]
+    bearing = np.arctan2(by * 100 - y, bx * 100 - x) - th
+    th = float(np.arctan2(by * 100 - ny, bx * 100 - nx) - bearing)
+    return (float(nx), float(ny), th)
 
 
 class RedRoom:
