@@ -36,7 +36,7 @@ __all__ = ["EXTENSIONS", "PROG", "atomic_write", "build_parser", "check_output_p
            "register", "run_guarded"]
 
 PROG = "cst-bayes"
-EXTENSIONS = ("cst_bayes.tree_cli", "cst_bayes.domains.red_room.cli")
+EXTENSIONS = ("cst_bayes.tree_cli", "cst_bayes.red_room_cli")
 """Modules whose ``register(subparsers)`` adds a subcommand, when they are importable."""
 
 EXIT_BAD_INPUT = 2

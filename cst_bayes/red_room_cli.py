@@ -1,4 +1,8 @@
-"""``cst-bayes red-room``: the Red Room experiment from the command line."""
+"""``cst-bayes red-room``: the Red Room experiment from the command line.
+
+Outside the ``domains.red_room`` package on purpose: registering the subcommand must not import
+pybullet (it prints a banner), so the domain is imported only when the subcommand runs.
+"""
 
 from __future__ import annotations
 
