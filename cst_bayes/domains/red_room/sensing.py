@@ -16,16 +16,16 @@ navigation controller, or the object that the hand acts on); with no gaze object
 straight ahead. So the target of a controller stays in view whenever it is in line of sight,
 and the other objects are seen only when they fall within 60 degrees of the gaze direction.
 
-Measurements carry seeded Gaussian noise (standard deviation 1 cm for distances, 0.03 rad for
-angles, 0.4 cm per axis for hand differences; three times that for objects seen in the periphery
-of the view, i.e. every object but the gaze object, which the head keeps centred in both images)
-and are smoothed by an exponential filter (weight 0.5 on the new measurement). The noise does
-not grow with distance, so that one motion is measured equally well along its length. While an
-object is out of view its last filtered values are held (from a noisy prior map at reset if it
-has never been in view); when it comes back into view (or the head turns to it,
-:meth:`Sensor.look`) the filter restarts from a fresh measurement, so no stale value is logged
-once the object is in view. With ``noise=False`` the features are exact (no noise, no
-smoothing) whenever the object is visible.
+Measurements carry seeded Gaussian noise (standard deviation 0.6 cm for distances, 0.018 rad
+for angles, 0.25 cm per axis for hand differences; three times that for objects seen in the
+periphery of the view, i.e. every object but the gaze object, which the head keeps centred in
+both images). The noise does not grow with distance, so that one motion is measured equally well
+along its length. The measurements are not smoothed (``ALPHA = 1``: an exponential filter's lag
+would blur where one motion ends and the next begins; the noise is that of a filtered
+estimate). While an object is out of view its last values are held (from a noisy prior map at
+reset if it has never been in view); when it comes back into view (or the head turns to it,
+:meth:`Sensor.look`) it is measured afresh, so no stale value is logged once the object is in
+view. With ``noise=False`` the features are exact whenever the object is visible.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ SIGMA_DIST = (0.6, 0.0)
 SIGMA_ANGLE = 0.018
 SIGMA_HAND = (0.25, 0.0)
 ALPHA = 1.0
+"""Weight of a new measurement in the exponential filter (1: no smoothing)."""
 PERIPHERAL = 3.0
 """Noise factor of objects measured in the periphery of the view (not the gaze object)."""
 RAY_STANDOFF = 0.03
