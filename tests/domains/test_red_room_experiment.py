@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from cst_bayes.domains.red_room import record_demonstrations
+from cst_bayes.domains.red_room import EXPECTED_SKILLS, record_demonstrations
 from cst_bayes.domains.red_room.config import red_room_config
 from cst_bayes.domains.red_room.experiment import PAPER_TABLE2, run
 from cst_bayes.segmentation import segment_demo
@@ -27,7 +27,7 @@ def test_one_demonstration_segments_into_the_ten_skills_of_table2():
 
 @pytest.mark.slow
 def test_experiment_writes_its_outputs(tmp_path):
-    summary = run(tmp_path, n_demos=2, seed=0, render=True)
+    summary = run(tmp_path, n_demos=2, seed=0, render=True, replay_trials=1)
     for name in ("summary.json", "table2.md", "tree.json", "config.toml", "demo0.csv",
                  "demo1.csv", "figure15.png", "room_map.png", "room.png"):
         assert (tmp_path / name).is_file(), name
@@ -36,6 +36,11 @@ def test_experiment_writes_its_outputs(tmp_path):
     assert [d["steps"] for d in saved["demonstrations"]] == [
         d["steps"] for d in summary["demonstrations"]]
     assert "| A | torso-button |" in (tmp_path / "table2.md").read_text()
+    replay = saved["replay"]
+    assert set(replay["by_policy"]) == {"spline", "ridge"}
+    assert set(replay["per_skill"]) <= {f"{r}" for r in EXPECTED_SKILLS}
+    assert all(0.0 <= v <= 1.0 for v in replay["per_skill"].values())
+    assert 0.0 <= replay["chain"] <= 1.0 and replay["trials"] == 1
 
 
 def test_red_room_subcommand_rejects_bad_arguments(capsys):

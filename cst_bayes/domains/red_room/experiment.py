@@ -117,8 +117,18 @@ def run(
     seed: int = 0,
     render: bool = True,
     progress: Callable[[str], None] | None = None,
+    replay_trials: int = 10,
 ) -> dict[str, Any]:
     """Run the Red Room experiment and write its outputs into ``out``.
+
+    Args:
+        out: the output folder.
+        n_demos: number of demonstrations.
+        seed: seeds the learner, the demonstrations, the detector and the replay offsets.
+        render: also write a TinyRenderer image of the room.
+        progress: called with one line per stage.
+        replay_trials: replays of each skill and of the whole chain, per policy kind
+            (:mod:`cst_bayes.domains.red_room.replay`; 0: no replay).
 
     Returns:
         The summary (also written as ``summary.json``).
@@ -184,16 +194,51 @@ def run(
         "replay": None,
         "seconds": None,
     }
+    replay = None
+    if replay_trials > 0:
+        from cst_bayes.domains.red_room.replay import PERTURBATION, replay_forest
+
+        say(f"replaying every skill and the chain from {replay_trials} perturbed starts "
+            "(spline and ridge policies)")
+        replay = replay_forest(forest, {d.name: f for d, f in zip(demos, frames, strict=True)},
+                               trials=replay_trials, seed=seed, progress=say)
+        summary["replay"] = {
+            "policy": "spline", "per_skill": replay.per_skill["spline"],
+            "chain": replay.chain["spline"], "trials": replay_trials,
+            "perturbation_cm_rad": {k: list(v) for k, v in PERTURBATION.items()},
+            "by_policy": {k: {"per_skill": replay.per_skill[k], "chain": replay.chain[k]}
+                          for k in replay.per_skill}}
+        for kind, rates in replay.per_skill.items():
+            say(f"  {kind}: chain {replay.chain[kind]:.0%}; "
+                + ", ".join(f"{k} {v:.0%}" for k, v in rates.items()))
     say("figures")
     summary["figures"] = _figures(out, forest, demos, chains, library, render, seed)
 
+    kinds = list(replay.per_skill) if replay is not None else []
     lines = ["# Table 2: the paper's skills beside ours", "",
              f"{len(demos)} demonstrations; {summary['table2_matches']} match the paper's ten "
              f"skills exactly; {len(forest.trees)} tree(s), {len(forest.nodes)} skills.", "",
-             "| # | abstraction (paper) | description | in how many demos (ours) |",
-             "|---|---|---|---|"]
-    for (letter, abstraction, text), count in zip(PAPER_TABLE2, appeared, strict=True):
-        lines.append(f"| {letter} | {abstraction} | {text} | {count} of {len(demos)} |")
+             "| # | abstraction (paper) | description | in how many demos (ours) |"
+             + "".join(f" replay ({k}) |" for k in kinds),
+             "|---|---|---|---|" + "---|" * len(kinds)]
+    from cst_bayes.domains.red_room.recorder import EXPECTED_SKILLS
+
+    for (letter, abstraction, text), count, skill in zip(PAPER_TABLE2, appeared,
+                                                         EXPECTED_SKILLS, strict=True):
+        rates = "".join(f" {100 * replay.per_skill[k][skill]:.0f}% |"
+                        if skill in replay.per_skill[k] else " - |" for k in kinds)
+        lines.append(f"| {letter} | {abstraction} | {text} | {count} of {len(demos)} |"
+                     + rates)
+    if replay is not None:
+        lines += ["", "Whole chain replayed from the start: "
+                  + ", ".join(f"{k} {100 * replay.chain[k]:.0f}%" for k in kinds)
+                  + f" ({replay_trials} perturbed starts each). Replay policies: `spline`, "
+                  "smoothing splines through one demonstration of the skill in its own "
+                  "abstraction's variables, tracked in closed loop (the paper's policy for this "
+                  "domain); `ridge`, the tree skills' ridge regressions on a 5th-order Fourier "
+                  "basis (Section 6.1), stopped when the skill's value fit says its goal is "
+                  "reached. A replay succeeds when the skill's ground-truth goal holds "
+                  "(cst_bayes/domains/red_room/replay.py)."]
     _write(out / "table2.md", "\n".join(lines) + "\n")
     summary["seconds"] = round(time.perf_counter() - t0, 1)
     _write(out / "summary.json", json.dumps(summary, indent=1, default=float))

@@ -22,7 +22,7 @@ from cst_bayes.domains.red_room.sensing import Sensor, feature_columns, wrap
 
 __all__ = [
     "RedRoom", "TaskState", "COLUMNS", "FEATURE_COLUMNS", "ACTION_COLUMNS", "CONTROL_HZ",
-    "DEFAULT_START_NOISE", "perturbed_start", "V_MAX", "W_MAX", "HAND_MAX",
+    "DEFAULT_START_NOISE", "perturbed_start", "V_MAX", "W_MAX", "HAND_MAX", "Snapshot",
 ]
 
 CONTROL_HZ = 8
@@ -355,11 +355,67 @@ class RedRoom:
 
         return run_controller(self, name, until_phase=until_phase, record=record)
 
+    def snapshot(self) -> Snapshot:
+        """Save the whole simulation state (physics, room latches, sensor, robot commands,
+        clock) so that :meth:`restore` can return to it, e.g. to replay several policies from
+        one skill's start."""
+        lg, sen, rob = self.logic, self.sensor, self.robot
+        return Snapshot(
+            bullet=self.bc.saveState(),
+            t=self.t, steps=self.steps,
+            logic=(lg.button_pressed, lg.handle_down, lg.door_unlocked, lg.switch_pressed,
+                   lg.handle_pulls),
+            values={o: v.copy() for o, v in sen.values.items()}, visible=dict(sen.visible),
+            gaze=sen.gaze, rng=self.rng.bit_generator.state,
+            hand_target=rob.hand_target.copy(), braked=rob._brake is not None)
+
+    def restore(self, snap: Snapshot) -> None:
+        """Return to a :meth:`snapshot` of this simulator (its world must not have been reset
+        since). Motor commands are not part of pybullet's saved state, so the arm target, the
+        brakes and the door motor are commanded again."""
+        from cst_bayes.domains.red_room.room import DOOR_LIFT, DOOR_LINK, DOOR_SPEED
+
+        self.bc.restoreState(stateId=snap.bullet)
+        self.t, self.steps = snap.t, snap.steps
+        lg = self.logic
+        (lg.button_pressed, lg.handle_down, lg.door_unlocked, lg.switch_pressed,
+         lg.handle_pulls) = snap.logic
+        self.bc.setJointMotorControl2(self.room, DOOR_LINK, self.bc.POSITION_CONTROL,
+                                      targetPosition=DOOR_LIFT if lg.door_unlocked else 0.0,
+                                      force=500.0, maxVelocity=DOOR_SPEED)
+        sen = self.sensor
+        sen.values = {o: v.copy() for o, v in snap.values.items()}
+        sen.visible = dict(snap.visible)
+        sen.gaze = snap.gaze
+        self.rng.bit_generator.state = snap.rng
+        rob = self.robot
+        rob.set_hand_target(snap.hand_target)
+        rob._brake = None
+        if snap.braked:
+            rob.drive(0.0, 0.0)
+        self.log = []
+
     def state_dict(self) -> dict[str, Any]:
         """Task state plus pose and location, for messages and tests."""
         x, y, th = self.pose()
         return {**asdict(self.task_state()), "x": x, "y": y, "theta": th,
                 "location": self.location(), "arm_extended": self.arm_extended(), "t": self.t}
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A saved simulation state (see :meth:`RedRoom.snapshot`)."""
+
+    bullet: int
+    t: float
+    steps: int
+    logic: tuple[bool, bool, bool, bool, int]
+    values: dict[str, np.ndarray]
+    visible: dict[str, bool]
+    gaze: str | None
+    rng: dict[str, Any]
+    hand_target: np.ndarray
+    braked: bool
 
 
 def rows_to_frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
