@@ -14,6 +14,11 @@ Typical use::
     result = learn_task(seed=0)
     demos = record_demonstrations(n=5, seed=0, policy=result.policy)
 
+The whole experiment (learning, demonstrations, CST segmentation and merging, replay of the
+skills from perturbed starts, outputs) is :func:`cst_bayes.domains.red_room.experiment.run`
+(``./run demo``, ``cst-bayes red-room``); the replay is :mod:`.replay`, the CST configuration
+:mod:`.config`, and docs/red_room.md gives the settings and why.
+
 Everything runs headless (pybullet DIRECT) and is deterministic given the seeds.
 """
 
