@@ -18,12 +18,15 @@ def _run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--demos must be >= 1, got {args.demos}")
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.replay_trials < 0:
+        raise ConfigError(f"--replay-trials must be >= 0 (0 skips the replay), "
+                          f"got {args.replay_trials}")
 
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
     summary = run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
-                  progress=None if args.quiet else say)
+                  progress=None if args.quiet else say, replay_trials=args.replay_trials)
     if not args.quiet:
         print(f"{summary['table2_matches']}/{args.demos} demonstrations match Table 2; "
               f"{summary['skills']} skills in {summary['trees']} tree(s); outputs in {args.out}")
@@ -40,6 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--demos", type=int, default=5, help="number of demonstrations (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of learning and demonstrations")
     p.add_argument("--out", default="out", help="output directory (default out/)")
+    p.add_argument("--replay-trials", type=int, default=10,
+                   help="replays of each skill and of the whole chain from perturbed starts, "
+                        "per policy kind (default 10; 0 skips the replay)")
     p.add_argument("--render", action="store_true", help="also render the room (TinyRenderer)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=_run)

@@ -49,3 +49,27 @@ def test_red_room_subcommand_rejects_bad_arguments(capsys):
     assert main(["red-room", "--demos", "0", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--demos" in err[0]
+
+
+def test_red_room_subcommand_rejects_negative_replay_trials(capsys):
+    from cst_bayes.cli import main
+
+    assert main(["red-room", "--replay-trials", "-1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--replay-trials" in err[0] and "0 skips" in err[0]
+
+
+def test_red_room_subcommand_passes_replay_trials_through(monkeypatch, tmp_path):
+    import cst_bayes.domains.red_room.experiment as experiment
+    from cst_bayes.cli import main
+
+    seen = {}
+
+    def fake_run(out, **kwargs):
+        seen.update(kwargs, out=out)
+        return {"table2_matches": 0, "skills": 0, "trees": 0}
+
+    monkeypatch.setattr(experiment, "run", fake_run)
+    assert main(["red-room", "--replay-trials", "0", "--demos", "1", "--quiet",
+                 "--out", str(tmp_path)]) == 0
+    assert seen["replay_trials"] == 0 and seen["n_demos"] == 1 and seen["out"] == str(tmp_path)
