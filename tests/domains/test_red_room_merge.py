@@ -1,0 +1,73 @@
+"""False and true merges on the Red Room: every same-abstraction pair of segments from two
+demonstrations, judged by the boundary test and Eq. 12 vs Eq. 15 under the experiment's merge
+prior (:data:`~cst_bayes.domains.red_room.experiment.MERGE_PRIOR`).
+
+Ground truth is Table 2: two segments are the same skill exactly when they have the same letter.
+Three pairs of distinct skills share an abstraction (A/B torso-button, D/E torso-handle, G/H
+torso-entrance), so each demonstration pair offers 6 chances of a false merge and 10 of a true
+one. Everything is seeded (demonstrations seed 0 and 1, detector seed 0), so the assertions are
+deterministic; the margins quoted were measured on this seed.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from cst_bayes.domains.red_room import record_demonstrations
+from cst_bayes.domains.red_room.config import red_room_config
+from cst_bayes.domains.red_room.experiment import MERGE_PRIOR, PAPER_TABLE2
+from cst_bayes.overlap import abstraction_states, bounding_box
+from cst_bayes.segmentation import segment
+
+LETTERS = [letter for letter, _, _ in PAPER_TABLE2]
+
+
+def _pairs(merge_prior):
+    """(letter a, letter b, overlap, merged minus separate log evidence) for each pair."""
+    config = red_room_config(seed=0, merge=merge_prior)
+    library, model = config.build_library(), config.build_model()
+    merge_library, merge_model = config.build_merge_library(), config.build_merge_model()
+    demos = [config.demonstration(f, name=f"demo{k}")
+             for k, f in enumerate(record_demonstrations(n=2, seed=0))]
+    chains = [segment(d, library, model, config, method="online", merge_library=merge_library,
+                      merge_model=merge_model) for d in demos]
+    assert [c.abstractions for c in chains] == [[a for _, a, _ in PAPER_TABLE2]] * 2
+    rows = []
+    for (i, a), (j, b) in itertools.product(*(enumerate(c.segments) for c in chains)):
+        if a.abstraction != b.abstraction:
+            continue
+        abstraction = merge_library[merge_library.index(a.abstraction)]
+        overlap = bool(bounding_box(abstraction_states(abstraction, demos[0])[a.start:a.end],
+                                    abstraction_states(abstraction, demos[1])[b.start:b.end]))
+        merged = merge_model.log_evidence(merge_model.merge(a.merge_stats, b.merge_stats),
+                                          a.n + b.n)
+        separate = merge_model.log_evidence_separate(a.merge_stats, b.merge_stats, a.n, b.n)
+        rows.append((LETTERS[i], LETTERS[j], overlap, float(merged - separate)))
+    return rows
+
+
+@pytest.mark.slow
+def test_merge_decisions_match_table2_and_rely_on_the_boundary_test():
+    rows = _pairs(MERGE_PRIOR)
+    assert len(rows) == 16  # 10 same-skill pairs, 6 distinct-skill pairs
+    for a, b, overlap, log_odds in rows:
+        merges = overlap and log_odds > 0.0
+        assert merges == (a == b), (a, b, overlap, log_odds)
+    # The boundary test does real work: every distinct-skill pair is spatially disjoint, and the
+    # evidence alone would merge it (measured +6.6 to +11.6 nats), the failure Section 4 warns of.
+    false = [(overlap, lo) for a, b, overlap, lo in rows if a != b]
+    assert all(not overlap for overlap, _ in false)
+    assert all(lo > 0.0 for _, lo in false)
+    # True merges win by a margin (measured >= 17 nats) far above a nat of numerical noise.
+    assert min(lo for a, b, _, lo in rows if a == b) > 5.0
+
+
+@pytest.mark.slow
+def test_the_papers_flat_merge_prior_splits_a_true_pair():
+    """Why the experiment replaces the paper's flat merge prior (docs/red_room.md): with
+    sigma2_v = 500^2, beta_v = 1e-6 each hypothesis fits its own noise, and the two
+    drive-through segments (H) come out separate (measured -300 nats)."""
+    rows = {(a, b): lo for a, b, _, lo in _pairs(None)}
+    assert rows[("H", "H")] < 0.0
