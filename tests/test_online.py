@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _oracles import raw_segment_evidence
 
 from cst_bayes import SegmentationData
 from cst_bayes.errors import ConfigError, DemonstrationError
@@ -25,7 +26,6 @@ from cst_bayes.inference import online
 from cst_bayes.inference.evidence import evidence_matrix
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
-from cst_bayes.priors import truncated_returns
 from models.bayes_linear import BayesLinear
 
 TOL = 1e-9
@@ -73,20 +73,9 @@ def unpruned(p, T, Q, resampler="stratified_optimal"):
 # -- oracles -----------------------------------------------------------------------------------
 def brute_force(data, model, p):
     """Best (log_map, segments) over every segmentation and labelling, evidence from the data."""
-    T, Q, _ = data.phi.shape
-    phi = np.asarray(data.phi)
-    reward = np.asarray(data.reward)
-    allowed = np.asarray(data.allowed)
-    forced = np.asarray(data.forced)
+    T, Q = data.phi.shape[:2]
     bias = np.asarray(data.log_bias)
-    ev = {}
-    for s in range(T):
-        for e in range(s + 1, T + 1):
-            targets = truncated_returns(reward[s:e], model.gamma)
-            for q in range(Q):
-                feasible = allowed[s:e, q].all() and not forced[s + 1:e].any()
-                ev[s, e, q] = (float(model.direct_log_evidence(phi[s:e, q], targets))
-                               if feasible else -np.inf)
+    ev = raw_segment_evidence(data, model)
     best, best_segs = -np.inf, None
     for k in range(T):  # k interior changepoints
         for cps in itertools.combinations(range(1, T), k):

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+from _oracles import raw_segment_evidence
 from scipy.special import logsumexp
 
 from cst_bayes.abstraction import SegmentationData
@@ -26,7 +27,6 @@ from cst_bayes.inference import posterior as P
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
 from cst_bayes.posterior import SegmentationPosterior, online_filter
-from cst_bayes.priors import truncated_returns
 from models.bayes_linear import BayesLinear
 
 FIXTURE = Path(__file__).parent / "fixtures" / "hildensia_changepoint.npz"
@@ -55,17 +55,8 @@ def _small_problem(T: int, seed: int, motor: bool = True):
 def _enumerate(data: SegmentationData, model: BayesLinear, p: float):
     """Every segmentation; labels summed per segment; evidence recomputed from raw data."""
     T, Q = data.phi.shape[:2]
-    phi, reward = np.asarray(data.phi), np.asarray(data.reward)
-    allowed, forced = np.asarray(data.allowed), np.asarray(data.forced)
     bias = np.asarray(data.log_bias)
-    ev = {}
-    for s in range(T):
-        for e in range(s + 1, T + 1):
-            targets = truncated_returns(reward[s:e], model.gamma)
-            for q in range(Q):
-                ok = allowed[s:e, q].all() and not forced[s + 1:e].any()
-                ev[s, e, q] = (float(model.direct_log_evidence(phi[s:e, q], targets))
-                               if ok else -np.inf)
+    ev = raw_segment_evidence(data, model)
     log_w, configs = [], []
     for mask in itertools.product([0, 1], repeat=T - 1):
         starts = [0] + [t + 1 for t, b in enumerate(mask) if b]

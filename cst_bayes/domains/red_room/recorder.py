@@ -25,7 +25,7 @@ from cst_bayes.domains.red_room.sim import (
 __all__ = [
     "declared_ranges", "record_demonstrations", "record_demonstration", "run_policy",
     "EXPECTED_SKILLS", "skill_of", "skill_sequence", "perturbed_start_poses",
-    "DemonstrationFailed", "run_until_skill",
+    "DemonstrationFailed", "run_unlogged", "run_until_skill",
 ]
 
 EXPECTED_SKILLS: tuple[str, ...] = (
@@ -109,6 +109,17 @@ def perturbed_start_poses(n: int = 10, seed: int = 0,
     return [perturbed_start(rng, noise) for _ in range(n)]
 
 
+def run_unlogged(sim: RedRoom, name: str, until_phase: str | None = None) -> None:
+    """Run one innate controller without logging (to reach a skill's start state).
+
+    Raises:
+        DemonstrationFailed: the controller reported failure.
+    """
+    res = sim.run_controller(name, until_phase=until_phase, record=False)
+    if not res.success:
+        raise DemonstrationFailed(f"{name} failed ({res.reason}): {sim.state_dict()}")
+
+
 def run_until_skill(sim: RedRoom, skill: str, policy: Sequence[str] = OPTIMAL_POLICY) -> None:
     """Run the innate controllers of ``policy`` (unlogged) up to the start of ``skill``.
 
@@ -127,22 +138,17 @@ def run_until_skill(sim: RedRoom, skill: str, policy: Sequence[str] = OPTIMAL_PO
     if skill not in EXPECTED_SKILLS:
         raise ValueError(f"unknown skill {skill!r}; expected one of {EXPECTED_SKILLS}")
 
-    def run(name: str, until_phase: str | None = None) -> None:
-        res = sim.run_controller(name, until_phase=until_phase, record=False)
-        if not res.success:
-            raise DemonstrationFailed(f"{name} failed ({res.reason}): {sim.state_dict()}")
-
     for name in policy:
         if name.startswith("navigate_"):
             obj = name[len("navigate_"):]
             if skill == f"torso_{obj}:align":
                 return
             if skill in (f"torso_{obj}:approach", f"torso_{obj}:through"):
-                run(name, until_phase="align")
+                run_unlogged(sim, name, until_phase="align")
                 return
         elif name == "hand_extend" and skill == f"hand_{sim.location()}":
             return
-        run(name)
+        run_unlogged(sim, name)
     raise ValueError(f"skill {skill!r} does not occur in the policy {list(policy)}")
 
 

@@ -40,8 +40,8 @@ from scipy.interpolate import make_smoothing_spline
 from cst_bayes.domains.red_room.learning import OPTIMAL_POLICY
 from cst_bayes.domains.red_room.recorder import (
     EXPECTED_SKILLS,
-    DemonstrationFailed,
     run_policy,
+    run_unlogged,
     skill_of,
 )
 from cst_bayes.domains.red_room.room import OBJECT_SPECS
@@ -320,24 +320,19 @@ def skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> dict[s
     """
     snaps: dict[str, Any] = {}
 
-    def run(name: str, until_phase: str | None = None) -> None:
-        res = sim.run_controller(name, until_phase=until_phase, record=False)
-        if not res.success:
-            raise DemonstrationFailed(f"{name} failed ({res.reason}): {sim.state_dict()}")
-
     for name in policy:
         if name.startswith("navigate_"):
             obj = name[len("navigate_"):]
             phase = "through" if obj == "entrance" else "approach"
             snaps.setdefault(f"torso_{obj}:align", sim.snapshot())
-            run(name, until_phase="align")
+            run_unlogged(sim, name, until_phase="align")
             snaps[f"torso_{obj}:{phase}"] = sim.snapshot()
-            run(name)
+            run_unlogged(sim, name)
         elif name == "hand_extend":
             snaps[f"hand_{sim.location()}"] = sim.snapshot()
-            run(name)
+            run_unlogged(sim, name)
         else:
-            run(name)
+            run_unlogged(sim, name)
     return {k: v for k, v in snaps.items() if k in EXPECTED_SKILLS}
 
 
