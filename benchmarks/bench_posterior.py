@@ -21,7 +21,7 @@ import numpy as np
 
 from cst_bayes.inference import exact
 from cst_bayes.inference import posterior as P
-from cst_bayes.synthetic import piecewise_linear, piecewise_linear_config
+from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
 
 
 def _timed(fn, repeats: int) -> float:

@@ -1,6 +1,6 @@
 """Segmentation speed at equal accuracy: cst_bayes online and exact against peer detectors.
 
-One run, one machine, one seeded data set per size (``cst_bayes.synthetic.piecewise_linear``:
+One run, one machine, one seeded data set per size (``cst_bayes.domains.synthetic.piecewise_linear``:
 a signal regressed on a covariate with coefficients that jump at geometric times, mean segment
 150, noise 1). Every time sits beside its F1 score (a detected changepoint matches a true one
 within 5 steps, one-to-one). Rows:
@@ -66,7 +66,7 @@ def pin_one_core() -> str:
 
 def data_for(T: int, seed: int = SEED):
     sys.path.insert(0, str(ROOT))
-    from cst_bayes import synthetic
+    from cst_bayes.domains import synthetic
 
     frame, truth = synthetic.piecewise_linear(T, seed)
     return frame, truth
@@ -157,7 +157,7 @@ def cst_setup():
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from cst_bayes import synthetic
+    from cst_bayes.domains import synthetic
 
     cfg = synthetic.piecewise_linear_config()
     return cfg, cfg.build_model(), cfg.build_library()
@@ -172,11 +172,11 @@ def time_online(model, params, data, repeats: int) -> tuple[float, list[int]]:
     from cst_bayes.inference import online
     from cst_bayes.inference.result import decode
 
-    online.segment(model, data, params, 0).log_map.block_until_ready()  # compile
+    online.online_map_segmentation(model, data, params, 0).log_map.block_until_ready()  # compile
     best, res = float("inf"), None
     for i in range(repeats):
         t0 = time.perf_counter()
-        res = online.segment(model, data, params, i)
+        res = online.online_map_segmentation(model, data, params, i)
         res.log_map.block_until_ready()
         best = min(best, time.perf_counter() - t0)
     return best, [s for s, _, _ in decode(res)][1:]
@@ -187,9 +187,9 @@ def time_exact(model, p, data, warm: bool) -> tuple[float, list[int]]:
     from cst_bayes.inference.result import decode
 
     if warm:  # compile first (only where a second run is cheap)
-        exact.segment(model, data, p).log_map.block_until_ready()
+        exact.exact_map_segmentation(model, data, p).log_map.block_until_ready()
     t0 = time.perf_counter()
-    res = exact.segment(model, data, p)
+    res = exact.exact_map_segmentation(model, data, p)
     res.log_map.block_until_ready()
     return time.perf_counter() - t0, [s for s, _, _ in decode(res)][1:]
 
@@ -211,9 +211,9 @@ def bench_many(cfg, model, library, params, B=256, T=1000) -> dict:
     demos = [prepare(cfg, library, T, seed=1000 + i) for i in range(B)]
     batch = online.prepare_many([d for d, _ in demos])
     keys = jax.random.split(jax.random.key(0), B)
-    online.segment_many(model, batch, params, keys).log_map.block_until_ready()  # compile
+    online.online_map_segmentation_batch(model, batch, params, keys).log_map.block_until_ready()  # compile
     t0 = time.perf_counter()
-    res = online.segment_many(model, batch, params, keys)
+    res = online.online_map_segmentation_batch(model, batch, params, keys)
     res.log_map.block_until_ready()
     dt = time.perf_counter() - t0
     scores = [f1([s for s, _, _ in decode(r)][1:], truth)
@@ -379,7 +379,7 @@ def write_readme(table, flat, desc, pinned, args):
     text = path.read_text() if path.exists() else "# Benchmarks\n"
     section = (
         f"{START}\n## Segmentation: `bench_segment.py`\n\n"
-        f"Machine: {desc}; {pinned}. Data: `cst_bayes.synthetic.piecewise_linear(T, seed=0)` "
+        f"Machine: {desc}; {pinned}. Data: `cst_bayes.domains.synthetic.piecewise_linear(T, seed=0)` "
         f"(mean segment 150, noise 1); cst_bayes uses `piecewise_linear_config()` (gamma = 0, "
         f"linear basis in x, k = 150). Peer budget {args.budget:.0f} s per run; ruptures' "
         f"penalty is 3 log T (noise variance 1). JAX compilation excluded except where noted. "

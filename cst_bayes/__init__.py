@@ -1,30 +1,73 @@
 """cst_bayes: Constructing Skill Trees (Konidaris et al., IJRR 2012) in JAX.
 
-The public API is re-exported here; nothing is defined in this module.
+The public API, re-exported lazily: ``import cst_bayes`` loads nothing heavy and changes no
+global state (JAX's ``jax_enable_x64`` stays as the caller set it; the library scopes float64 to
+its own computations, :mod:`cst_bayes.precision`). A name is imported from its module on first
+use, so ``from cst_bayes import segment`` costs what ``segment`` needs and nothing more.
 """
 
-import jax as _jax
+from __future__ import annotations
 
-_jax.config.update("jax_enable_x64", True)  # the statistics need float64
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from cst_bayes.abstraction import Abstraction, AbstractionLibrary, SegmentationData  # noqa: E402
-from cst_bayes.chain import Segment, SkillChain  # noqa: E402
-from cst_bayes.config import CSTConfig, MergeConfig  # noqa: E402
-from cst_bayes.demonstration import Demonstration  # noqa: E402
-from cst_bayes.errors import ConfigError, CSTError, DemonstrationError, PluginError  # noqa: E402
-from cst_bayes.inference.score import segmentation_log_map  # noqa: E402
-from cst_bayes.plugins import load_abstraction, load_model  # noqa: E402
-from cst_bayes.posterior import SegmentationPosterior  # noqa: E402
-from cst_bayes.priors import noise_prior, truncated_returns  # noqa: E402
-from cst_bayes.segment_model import SegmentModel  # noqa: E402
-from cst_bayes.segmentation import segment, segment_demo, segment_many  # noqa: E402
-from cst_bayes.skill import Skill  # noqa: E402
-from cst_bayes.tree import SkillForest, SkillTree, build_tree, merge_chain  # noqa: E402
+_EXPORTS = {
+    "cst_bayes.abstraction": ("Abstraction", "AbstractionLibrary", "load_abstraction"),
+    "cst_bayes.config": ("CSTConfig", "MergeConfig"),
+    "cst_bayes.demonstration": ("Demonstration",),
+    "cst_bayes.errors": ("CSTError", "ConfigError", "DemonstrationError", "PluginError",
+                         "SegmentationError"),
+    "cst_bayes.inference.data": ("SegmentationData",),
+    "cst_bayes.inference.score": ("segmentation_log_map",),
+    "cst_bayes.plotting": ("plot_chain", "plot_forest", "plot_posterior"),
+    "cst_bayes.priors": ("noise_prior",),
+    "cst_bayes.returns": ("truncated_returns",),
+    "cst_bayes.segment_model": ("SegmentModel", "load_model"),
+    "cst_bayes.segmentation.chain": ("Segment", "SkillChain"),
+    "cst_bayes.segmentation.pipeline": ("segment", "segment_many"),
+    "cst_bayes.segmentation.posterior": ("SegmentationPosterior", "online_filter"),
+    "cst_bayes.trees.build": ("build_tree", "merge_chain"),
+    "cst_bayes.trees.forest": ("SkillForest", "SkillTree"),
+    "cst_bayes.trees.skill": ("Skill",),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = [
-    "Abstraction", "AbstractionLibrary", "SegmentationData", "Segment", "SkillChain",
-    "CSTConfig", "MergeConfig", "Demonstration", "CSTError", "ConfigError", "DemonstrationError",
-    "PluginError", "segmentation_log_map", "load_abstraction", "load_model", "noise_prior",
-    "truncated_returns", "SegmentModel", "segment", "segment_demo", "segment_many",
-    "SegmentationPosterior", "Skill", "SkillForest", "SkillTree", "build_tree", "merge_chain",
-]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cst_bayes' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this hook
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs only; nothing is imported at run time
+    from cst_bayes.abstraction import Abstraction, AbstractionLibrary, load_abstraction
+    from cst_bayes.config import CSTConfig, MergeConfig
+    from cst_bayes.demonstration import Demonstration
+    from cst_bayes.errors import (
+        ConfigError,
+        CSTError,
+        DemonstrationError,
+        PluginError,
+        SegmentationError,
+    )
+    from cst_bayes.inference.data import SegmentationData
+    from cst_bayes.inference.score import segmentation_log_map
+    from cst_bayes.plotting import plot_chain, plot_forest, plot_posterior
+    from cst_bayes.priors import noise_prior
+    from cst_bayes.returns import truncated_returns
+    from cst_bayes.segment_model import SegmentModel, load_model
+    from cst_bayes.segmentation.chain import Segment, SkillChain
+    from cst_bayes.segmentation.pipeline import segment, segment_many
+    from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
+    from cst_bayes.trees.build import build_tree, merge_chain
+    from cst_bayes.trees.forest import SkillForest, SkillTree
+    from cst_bayes.trees.skill import Skill

@@ -9,17 +9,20 @@ from __future__ import annotations
 
 import inspect
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import jax.numpy as jnp
 import numpy as np
 
-from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes import plugins
+from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
+from cst_bayes.inference.data import SegmentationData
+from cst_bayes.precision import float64
 
 if TYPE_CHECKING:
     from cst_bayes.demonstration import Demonstration
 
-__all__ = ["Abstraction", "AbstractionLibrary", "SegmentationData"]
+__all__ = ["Abstraction", "AbstractionLibrary", "SegmentationData", "load_abstraction"]
 
 _BASE_KEYS = ("name", "columns", "motor")
 
@@ -150,29 +153,6 @@ class Abstraction:
         return f"{type(self).__name__}({self.name!r}, {opts})"
 
 
-class SegmentationData(NamedTuple):
-    """The arrays inference sees: features, rewards and the motor rule, nothing else.
-
-    Attributes:
-        phi: ``(T, Q, m)`` features of every abstraction, zero-padded to the largest ``m``
-            (segment models are invariant to zero feature columns; see ``SegmentModel``).
-        reward: ``(T,)`` rewards (or the signal itself, with gamma = 0).
-        allowed: ``(T, Q)`` bool; abstraction ``q`` may explain step ``t`` (motor rule).
-        forced: ``(T,)`` bool; a changepoint is forced at ``t`` (the motor mode switched between
-            ``t - 1`` and ``t``). ``forced[0]`` is False.
-        valid: ``(T,)`` bool; False for padding steps appended by ``segment_many``.
-        log_bias: ``(T,)`` log of the alignment-bias density at each step's state (added to
-            the log probability of a changepoint at ``t``; zeros when there is no bias).
-    """
-
-    phi: jnp.ndarray
-    reward: jnp.ndarray
-    allowed: jnp.ndarray
-    forced: jnp.ndarray
-    valid: jnp.ndarray
-    log_bias: jnp.ndarray
-
-
 class AbstractionLibrary:
     """An ordered, validated collection of abstractions (the candidate models Q).
 
@@ -249,6 +229,7 @@ class AbstractionLibrary:
                     f"demonstration lacks; it has {list(demo.frame.columns)}"
                 )
 
+    @float64
     def features(self, demo: Demonstration) -> jnp.ndarray:
         """All features of ``demo``: a ``(T, Q, m)`` array, zero-padded to the largest ``m``."""
         self.validate(demo)
@@ -285,6 +266,7 @@ class AbstractionLibrary:
             )
         return out
 
+    @float64
     def prepare(self, demo: Demonstration) -> SegmentationData:
         """Everything a detector needs from ``demo``, as arrays."""
         allowed = self.allowed(demo)
@@ -304,8 +286,6 @@ class AbstractionLibrary:
     @classmethod
     def from_config(cls, tables: Sequence[dict[str, Any]]) -> AbstractionLibrary:
         """Build from the config's ``[[abstraction]]`` tables (each names its ``basis``)."""
-        from cst_bayes.plugins import load_abstraction
-
         out = []
         for i, table in enumerate(tables):
             table = dict(table)
@@ -320,3 +300,13 @@ class AbstractionLibrary:
 
     def __repr__(self) -> str:
         return f"AbstractionLibrary({list(self.names)})"
+
+
+def load_abstraction(name: str) -> type[Abstraction]:
+    """The abstraction class registered as ``name`` in the ``cst_bayes.abstractions`` group.
+
+    Raises:
+        PluginError: an unknown name (the message lists the installed ones), a plugin that
+            fails to import, or one that is not an :class:`Abstraction` subclass.
+    """
+    return plugins.load(plugins.ABSTRACTIONS, name, Abstraction, PluginError)

@@ -33,17 +33,16 @@ segment-model plugin named by ``model`` (default ``bayes_linear``), which valida
 from __future__ import annotations
 
 import dataclasses
-import json
 import tomllib
 from pathlib import Path
 from typing import Any
 
-from cst_bayes.errors import ConfigError, PluginError
-from cst_bayes.priors import noise_prior
+import tomli_w
 
-__all__ = ["CSTConfig", "MergeConfig", "noise_prior", "RESAMPLERS"]
+from cst_bayes import plugins
+from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 
-RESAMPLERS = ("stratified_optimal", "systematic")
+__all__ = ["CSTConfig", "MergeConfig"]
 _ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
 _MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap",
                       "policy_order", "policy_folds")
@@ -52,6 +51,16 @@ _MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_w
 def _int(table: str, key: str, value: Any, lo: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < lo:
         raise ConfigError(f"[{table}] {key} must be an integer >= {lo}, got {value!r}")
+    return value
+
+
+def _registered(table: str, key: str, value: Any, group: str) -> str:
+    """``value`` must name an installed entry of the entry-point ``group``."""
+    available = plugins.names(group)
+    if not isinstance(value, str) or value not in available:
+        raise ConfigError(f"[{table}] {key} must be one of the installed {group} entries "
+                          f"{available}, got {value!r} (a plugin adds one under the entry-point "
+                          f"group {group!r})")
     return value
 
 
@@ -64,6 +73,15 @@ def _float(table: str, key: str, value: Any, lo: float, inclusive: bool = False)
         raise ConfigError(f"[{table}] {key} must be a finite number {'>=' if inclusive else '>'} "
                           f"{lo}, got {value!r}")
     return float(value)
+
+
+def _without_none(value: Any) -> Any:
+    """Drop ``None`` entries (TOML has no null) from nested dicts and lists."""
+    if isinstance(value, dict):
+        return {k: _without_none(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list | tuple):
+        return [_without_none(v) for v in value]
+    return value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +98,8 @@ class MergeConfig:
         wait_tolerance: a segment whose abstraction state moves less than this (max absolute
             change of any column, in the column's units) is a "wait skill" (footnote 7).
         excise_waits: remove wait skills before merging (default on).
-        overlap: the entry-point-free name of the overlap test (built in: ``bounding_box``).
+        overlap: the name of the boundary test, an entry of the ``cst_bayes.overlap_tests``
+            group (built in: ``bounding_box``, ``none``).
         policy_order: Fourier order of the skills' ridge policies (the paper: 5).
         policy_folds: cross-validation folds choosing the ridge penalty (the paper: 10).
 
@@ -98,6 +117,9 @@ class MergeConfig:
     overlap: str = "bounding_box"
     policy_order: int = 5
     policy_folds: int = 10
+
+    def __post_init__(self) -> None:
+        _registered("merge", "overlap", self.overlap, plugins.OVERLAP_TESTS)
 
     @classmethod
     def from_dict(cls, table: dict[str, Any]) -> MergeConfig:
@@ -120,9 +142,7 @@ class MergeConfig:
                                   f"got {engine['excise_waits']!r}")
             kw["excise_waits"] = engine["excise_waits"]
         if "overlap" in engine:
-            if not isinstance(engine["overlap"], str):
-                raise ConfigError(f"[merge] overlap must be a name, got {engine['overlap']!r}")
-            kw["overlap"] = engine["overlap"]
+            kw["overlap"] = engine["overlap"]  # validated by __post_init__
         if "policy_order" in engine:
             kw["policy_order"] = _int("merge", "policy_order", engine["policy_order"], 0)
         if "policy_folds" in engine:
@@ -186,9 +206,7 @@ class CSTConfig:
                 f"[cst] resample_to ({self.resample_to}) must be < max_particles "
                 f"({self.max_particles})"
             )
-        if self.resampler not in RESAMPLERS:
-            raise ConfigError(f"[cst] resampler must be one of {list(RESAMPLERS)}, "
-                              f"got {self.resampler!r}")
+        _registered("cst", "resampler", self.resampler, plugins.RESAMPLERS)
         _int("cst", "seed", self.seed, 0)
         object.__setattr__(self, "abstractions", tuple(dict(a) for a in self.abstractions))
         acts = self.action_columns
@@ -266,33 +284,8 @@ class CSTConfig:
         return out
 
     def to_toml(self) -> str:
-        """Serialise as TOML (the subset this schema uses: scalars, arrays, tables)."""
-        def value(v: Any) -> str:
-            if isinstance(v, bool):
-                return "true" if v else "false"
-            if isinstance(v, int | float):
-                return repr(v) if not isinstance(v, float) else repr(float(v))
-            if isinstance(v, str):
-                return json.dumps(v)
-            if isinstance(v, list | tuple):
-                return "[" + ", ".join(value(x) for x in v) + "]"
-            raise ConfigError(f"cannot write {v!r} as TOML")
-
-        d = self.to_dict()
-        lines: list[str] = []
-        for table in ("cst", "columns"):
-            lines.append(f"[{table}]")
-            lines += [f"{k} = {value(v)}" for k, v in d[table].items() if v is not None]
-            lines.append("")
-        for a in d["abstraction"]:
-            lines.append("[[abstraction]]")
-            lines += [f"{k} = {value(v)}" for k, v in a.items() if v is not None]
-            lines.append("")
-        if "merge" in d:
-            lines.append("[merge]")
-            lines += [f"{k} = {value(v)}" for k, v in d["merge"].items()]
-            lines.append("")
-        return "\n".join(lines)
+        """Serialise as TOML (:mod:`tomli_w`); :meth:`from_toml` reads it back."""
+        return tomli_w.dumps(_without_none(self.to_dict()))
 
     # -- builders ----------------------------------------------------------------------------
     @property
@@ -302,7 +295,7 @@ class CSTConfig:
 
     def build_model(self):
         """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance)."""
-        from cst_bayes.plugins import load_model
+        from cst_bayes.segment_model import load_model
 
         try:
             return load_model(self.model).from_config(dict(self.model_options))
@@ -315,14 +308,16 @@ class CSTConfig:
 
         return AbstractionLibrary.from_config(self.abstractions)
 
-    def _merge(self) -> MergeConfig:
+    @property
+    def merge_settings(self) -> MergeConfig:
+        """The ``[merge]`` table, or the :class:`MergeConfig` defaults when there is none."""
         return self.merge if self.merge is not None else MergeConfig()
 
     def build_merge_model(self):
         """The merge model: the same plugin with the ``[merge]`` hyperparameters."""
-        from cst_bayes.plugins import load_model
+        from cst_bayes.segment_model import load_model
 
-        opts = dict(self._merge().model_options)
+        opts = dict(self.merge_settings.model_options)
         if "gamma" in self.model_options and "gamma" not in opts:
             opts["gamma"] = self.model_options["gamma"]
         try:
@@ -332,7 +327,7 @@ class CSTConfig:
 
     def build_merge_library(self):
         """The abstraction library with every ``order`` replaced by ``[merge] order``."""
-        return self.build_library().with_options(order=self._merge().order)
+        return self.build_library().with_options(order=self.merge_settings.order)
 
     def load_demonstration(self, path: str | Path):
         """Read a CSV demonstration with this config's reward and motor columns."""
@@ -341,7 +336,19 @@ class CSTConfig:
         return Demonstration.from_csv(path, reward=self.reward_column, motor=self.motor_column)
 
     def demonstration(self, frame, name: str = "demonstration"):
-        """Wrap a DataFrame with this config's reward and motor columns."""
+        """Wrap a DataFrame with this config's reward and motor columns (a
+        :class:`~cst_bayes.Demonstration` is returned as it is).
+
+        Raises:
+            DemonstrationError: ``frame`` is neither a DataFrame nor a Demonstration.
+        """
+        import pandas as pd
+
         from cst_bayes.demonstration import Demonstration
 
+        if isinstance(frame, Demonstration):
+            return frame
+        if not isinstance(frame, pd.DataFrame):
+            raise DemonstrationError(f"{name}: expected a Demonstration or a pandas DataFrame, "
+                                     f"got {type(frame).__name__}")
         return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)

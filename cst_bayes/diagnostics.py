@@ -12,7 +12,7 @@ Example: a mean jump at step 30; with 4 particles (resampled to 2) the online MA
 find it, with 20 it does.
 
 >>> import jax.numpy as jnp, numpy as np
->>> from cst_bayes.abstraction import SegmentationData
+>>> from cst_bayes.inference.data import SegmentationData
 >>> from models.bayes_linear import BayesLinear
 >>> T = 60
 >>> y = np.where(np.arange(T) < 30, 0.0, 5.0) + np.random.default_rng(0).normal(0, 0.3, T)
@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError
 from cst_bayes.inference import exact, online
 from cst_bayes.inference.evidence import stacked_log_evidence, stacked_segment_stats
@@ -114,7 +114,7 @@ def pruning_gap(
         raise ConfigError(f"resample_ratio must be in (0, 1), got {resample_ratio!r}")
     post = posterior_arrays(data, model, float(p))
     log_z = float(post.log_evidence)
-    best = exact.segment(data=data, model=model, p=float(p))
+    best = exact.exact_map_segmentation(data=data, model=model, p=float(p))
     best_segs = decode(best)
     exact_log_map = float(best.log_map)
     rows = []
@@ -124,7 +124,7 @@ def pruning_gap(
         params = online.OnlineParams(p=float(p), max_particles=N, resample_to=M,
                                      resampler=resampler)
         for seed in seeds:
-            found = online.segment(model, data, params, jax.random.key(int(seed)))
+            found = online.online_map_segmentation(model, data, params, jax.random.key(int(seed)))
             segs = decode(found)
             mass, mass_unl = segmentation_mass(data, model, p, segs, log_z)
             rows.append({

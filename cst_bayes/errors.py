@@ -5,7 +5,7 @@ Every message names the offending field (column, key, plugin name) and, where th
 
 from __future__ import annotations
 
-__all__ = ["CSTError", "ConfigError", "DemonstrationError", "PluginError"]
+__all__ = ["CSTError", "ConfigError", "DemonstrationError", "PluginError", "SegmentationError"]
 
 
 class CSTError(ValueError):
@@ -22,3 +22,9 @@ class DemonstrationError(CSTError):
 
 class PluginError(CSTError):
     """A plugin name is unknown, or a plugin does not honour its base-class contract."""
+
+
+class SegmentationError(CSTError):
+    """A segmentation given as input is malformed: segments that do not tile the steps, a
+    batched detector result where one was expected, a skill-forest document that does not
+    parse."""

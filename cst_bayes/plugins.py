@@ -1,11 +1,24 @@
-"""Entry-point lookup for segment models and abstractions.
+"""Entry-point groups: the one extension mechanism of cst_bayes.
 
-The engine never imports a plugin module by name. Built-in plugins (``models/``,
-``abstractions/``) register in ``pyproject.toml`` under the entry-point groups
-``cst_bayes.models`` and ``cst_bayes.abstractions`` exactly as a third-party package would::
+Every extension point is an entry-point group. The built-in plugins register in this project's
+``pyproject.toml`` exactly as a third-party package would in its own::
 
     [project.entry-points."cst_bayes.abstractions"]
     radial = "my_package.radial:Radial"
+
+=============================  =========================================================
+group                          an entry is
+=============================  =========================================================
+``cst_bayes.models``           a :class:`~cst_bayes.SegmentModel` subclass
+``cst_bayes.abstractions``     an :class:`~cst_bayes.Abstraction` subclass
+``cst_bayes.resamplers``       ``resample(key, log_weights, alive, M) -> keep``
+``cst_bayes.overlap_tests``    ``test(states_a, states_b) -> bool``
+``cst_bayes.commands``         ``register(subparsers)``, adding one ``cst-bayes`` subcommand
+=============================  =========================================================
+
+This module is the lookup only: it imports nothing from the package, so every other module may
+use it. The kind-specific loaders (:func:`cst_bayes.load_model`, ...) pass the base class to
+check and the error type to raise.
 """
 
 from __future__ import annotations
@@ -14,50 +27,64 @@ from functools import cache
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from cst_bayes.errors import PluginError
+__all__ = ["MODELS", "ABSTRACTIONS", "RESAMPLERS", "OVERLAP_TESTS", "COMMANDS", "GROUPS",
+           "installed", "names", "load"]
 
-__all__ = ["MODEL_GROUP", "ABSTRACTION_GROUP", "installed", "load_model", "load_abstraction"]
-
-MODEL_GROUP = "cst_bayes.models"
-ABSTRACTION_GROUP = "cst_bayes.abstractions"
+MODELS = "cst_bayes.models"
+ABSTRACTIONS = "cst_bayes.abstractions"
+RESAMPLERS = "cst_bayes.resamplers"
+OVERLAP_TESTS = "cst_bayes.overlap_tests"
+COMMANDS = "cst_bayes.commands"
+GROUPS = (MODELS, ABSTRACTIONS, RESAMPLERS, OVERLAP_TESTS, COMMANDS)
 
 
 def installed(group: str) -> dict[str, EntryPoint]:
-    """Return the installed plugins of an entry-point group, by name."""
+    """The installed entries of an entry-point group, by name."""
     return {ep.name: ep for ep in entry_points(group=group)}
 
 
+def names(group: str) -> list[str]:
+    """The sorted names installed under ``group``."""
+    return sorted(installed(group))
+
+
+def _kind(group: str) -> str:
+    """``"cst_bayes.overlap_tests"`` -> ``"overlap test"``."""
+    return group.rsplit(".", 1)[-1].removesuffix("s").replace("_", " ")
+
+
 @cache
-def _load(group: str, name: str) -> Any:
+def _load(group: str, name: str, value: str) -> Any:
+    # keyed on the entry's target too, so a name re-registered elsewhere is loaded anew
+    return EntryPoint(name=name, value=value, group=group).load()
+
+
+def load(group: str, name: str, base: type | None = None,
+         error: type[Exception] = LookupError) -> Any:
+    """Load the entry ``name`` of ``group``.
+
+    Args:
+        group: the entry-point group (one of :data:`GROUPS`).
+        name: the entry's name, as a config or the command line gives it.
+        base: when given, the entry must be a subclass of it; otherwise it must be callable.
+        error: the exception type raised on failure (the engine passes its ``PluginError``).
+
+    Raises:
+        error: an unknown name (the message lists what is installed), an entry that fails to
+            import, or one of the wrong type.
+    """
+    kind = _kind(group)
     available = installed(group)
-    if name not in available:
-        names = ", ".join(sorted(available)) or "(none)"
-        kind = group.rsplit(".", 1)[-1]
-        raise PluginError(
-            f"unknown {kind[:-1]} plugin {name!r}; installed {kind}: {names} "
-            f"(register one under the entry-point group {group!r})"
-        )
+    if not isinstance(name, str) or name not in available:
+        listed = ", ".join(sorted(available)) or "(none)"
+        raise error(f"unknown {kind} plugin {name!r}; installed {kind}s: {listed} "
+                    f"(register one under the entry-point group {group!r})")
     try:
-        return available[name].load()
+        obj = _load(group, name, available[name].value)
     except Exception as exc:  # a broken third-party plugin must say which one it is
-        raise PluginError(f"plugin {name!r} of group {group!r} failed to load: {exc}") from exc
-
-
-def load_model(name: str) -> type:
-    """Return the segment-model class registered as ``name`` in ``cst_bayes.models``."""
-    from cst_bayes.segment_model import SegmentModel
-
-    cls = _load(MODEL_GROUP, name)
-    if not (isinstance(cls, type) and issubclass(cls, SegmentModel)):
-        raise PluginError(f"model plugin {name!r} is {cls!r}, not a SegmentModel subclass")
-    return cls
-
-
-def load_abstraction(name: str) -> type:
-    """Return the abstraction class registered as ``name`` in ``cst_bayes.abstractions``."""
-    from cst_bayes.abstraction import Abstraction
-
-    cls = _load(ABSTRACTION_GROUP, name)
-    if not (isinstance(cls, type) and issubclass(cls, Abstraction)):
-        raise PluginError(f"abstraction plugin {name!r} is {cls!r}, not an Abstraction subclass")
-    return cls
+        raise error(f"{kind} plugin {name!r} of group {group!r} failed to load: {exc}") from exc
+    if base is not None and not (isinstance(obj, type) and issubclass(obj, base)):
+        raise error(f"{kind} plugin {name!r} is {obj!r}, not a {base.__name__} subclass")
+    if base is None and not callable(obj):
+        raise error(f"{kind} plugin {name!r} is {obj!r}, not callable")
+    return obj

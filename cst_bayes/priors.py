@@ -1,4 +1,4 @@
-"""Noise-prior parameterisations and discounted (truncated) returns."""
+"""The noise prior of the segment models (the paper's footnote 4, read as a scaled inverse-chi^2)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 
 from cst_bayes.errors import ConfigError
 
-__all__ = ["noise_prior", "truncated_returns"]
+__all__ = ["noise_prior"]
 
 
 def noise_prior(sigma2_v: float, beta_v: float) -> tuple[float, float]:
@@ -35,19 +35,3 @@ def noise_prior(sigma2_v: float, beta_v: float) -> tuple[float, float]:
             raise ConfigError(f"{key} must be a finite number > 0, got {val!r}")
     return float(beta_v) * float(sigma2_v), float(beta_v)
 
-
-def truncated_returns(reward: np.ndarray, gamma: float) -> np.ndarray:
-    """Returns truncated at the end of the array: ``R_i = sum_{k >= i} gamma^(k-i) r_k``.
-
-    This is the regression target of a segment (what Figure 6 accumulates incrementally).
-
-    >>> truncated_returns(np.array([-1.0, -1.0, -1.0]), 1.0).tolist()
-    [-3.0, -2.0, -1.0]
-    """
-    reward = np.asarray(reward, dtype=float)
-    out = np.empty_like(reward)
-    acc = 0.0
-    for i in range(len(reward) - 1, -1, -1):
-        acc = reward[i] + gamma * acc
-        out[i] = acc
-    return out

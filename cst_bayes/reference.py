@@ -50,7 +50,7 @@ import numpyro.distributions as dist
 from numpyro.infer import MCMC, NUTS, DiscreteHMCGibbs
 from numpyro.infer.reparam import LocScaleReparam
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError
 
 __all__ = ["segmentation_model", "sample_posterior", "simulate_prior", "segment_model",

@@ -12,9 +12,11 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from cst_bayes.errors import ConfigError
+from cst_bayes import plugins
+from cst_bayes.errors import ConfigError, PluginError
+from cst_bayes.precision import float64
 
-__all__ = ["SegmentModel"]
+__all__ = ["SegmentModel", "load_model"]
 
 
 class SegmentModel:
@@ -117,6 +119,7 @@ class SegmentModel:
         return cls()
 
     # -- provided ---------------------------------------------------------------------------
+    @float64
     def update_many(self, stats: Any, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
         """Apply :meth:`update` over rows of ``phi`` ``(n, m)`` and ``reward`` ``(n,)``."""
 
@@ -126,7 +129,18 @@ class SegmentModel:
         stats, _ = jax.lax.scan(body, stats, (phi, reward))
         return stats
 
+    @float64
     def stats_of(self, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
         """Statistics of one segment given its features ``(n, m)`` and rewards ``(n,)``."""
         phi = jnp.asarray(phi, dtype=jnp.float64)
         return self.update_many(self.init(phi.shape[1]), phi, jnp.asarray(reward, jnp.float64))
+
+
+def load_model(name: str) -> type[SegmentModel]:
+    """The segment-model class registered as ``name`` in the ``cst_bayes.models`` group.
+
+    Raises:
+        PluginError: an unknown name (the message lists the installed ones), a plugin that
+            fails to import, or one that is not a :class:`SegmentModel` subclass.
+    """
+    return plugins.load(plugins.MODELS, name, SegmentModel, PluginError)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cst_bayes.abstraction import SegmentationData
-from cst_bayes.priors import truncated_returns
+from cst_bayes.inference.data import SegmentationData
+from cst_bayes.returns import truncated_returns
 
 
 def raw_segment_evidence(data: SegmentationData, model) -> dict[tuple[int, int, int], float]:

@@ -160,7 +160,7 @@ def test_evidence_is_finite_for_exact_fits():
 def test_ill_conditioned_segment_evidence_matches_direct():
     """A real point-robot segment: cond(A + lambda I) ~ 2e6 and sum R^2 / y ~ 7e4; the
     incremental evidence must still match the direct solve (refined weights, quadratic form)."""
-    from cst_bayes.synthetic import point_robot, point_robot_config
+    from cst_bayes.domains.synthetic import point_robot, point_robot_config
 
     frame, truth = point_robot(0)
     cfg = point_robot_config()

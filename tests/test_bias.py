@@ -85,7 +85,7 @@ def test_bias_moves_changepoints_towards_the_first_chain():
     model = BayesLinear(delta=0.01, u=1.0, v=2.0, gamma=0.0)
     params = online.OnlineParams(p=1 / 60, max_particles=60, resample_to=30)
     first, states1 = _ramp(150, 0)
-    cps1 = [s for s, _, _ in decode(online.segment(model, first, params, 0))][1:]
+    cps1 = [s for s, _, _ in decode(online.online_map_segmentation(model, first, params, 0))][1:]
     assert len(cps1) >= 2
     bias = GaussianMixtureBias.from_changepoints(states1, cps1, variance=4.0)
     centres = bias.centres[:, 0]
@@ -97,9 +97,9 @@ def test_bias_moves_changepoints_towards_the_first_chain():
     for seed in range(1, 7):
         # the second demonstration starts 10 steps earlier: aligned in state, not in time
         second, states2 = _ramp(150, seed, delay=10)
-        plain = [s for s, _, _ in decode(online.segment(model, second, params, 0))][1:]
+        plain = [s for s, _, _ in decode(online.online_map_segmentation(model, second, params, 0))][1:]
         biased_data = with_bias(second, bias(states2))
-        biased = [s for s, _, _ in decode(online.segment(model, biased_data, params, 0))][1:]
+        biased = [s for s, _, _ in decode(online.online_map_segmentation(model, biased_data, params, 0))][1:]
         assert plain and biased
         before.append(distance(plain, states2))
         after.append(distance(biased, states2))

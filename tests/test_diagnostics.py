@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.special import logsumexp
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.diagnostics import pruning_gap, segmentation_mass
 from cst_bayes.errors import ConfigError
 from cst_bayes.inference import posterior as P
@@ -25,7 +25,7 @@ def test_pruning_gap_shrinks_with_particles():
     vanishes at N = 32
     (below 1e-6: the two recursions differ only by float64 rounding, measured 3e-9); the gap is
     never negative and the online MAP never carries more posterior mass than the exact MAP."""
-    from cst_bayes.synthetic import point_robot, point_robot_config
+    from cst_bayes.domains.synthetic import point_robot, point_robot_config
 
     frame, _ = point_robot(seed=1)
     cfg = point_robot_config()

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_t
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference import exact
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
-from cst_bayes.priors import truncated_returns
+from cst_bayes.returns import truncated_returns
 from models.bayes_linear import BayesLinear
 
 
@@ -85,7 +85,7 @@ def test_exact_equals_brute_force(gamma):
     data = _data(T=10, seed=int(gamma * 10))
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=gamma)
     p = 0.2
-    result = exact.segment(model, data, p)
+    result = exact.exact_map_segmentation(model, data, p)
     want, want_segs = _brute_force(data, model, p)
     assert decode(result) == want_segs
     assert float(result.log_map) == pytest.approx(want, abs=1e-9, rel=0)
@@ -112,7 +112,7 @@ def test_exact_equals_enumeration_with_segmentation_log_map():
             segs = tuple((s, e, q) for (s, e), q in zip(comp, labels, strict=True))
             scores[segs] = segmentation_log_map(data, model, p, segs)
     want_segs = max(scores, key=scores.get)
-    result = exact.segment(model, data, p)
+    result = exact.exact_map_segmentation(model, data, p)
     assert decode(result) == list(want_segs)
     assert float(result.log_map) == pytest.approx(scores[want_segs], abs=1e-9, rel=0)
 
@@ -127,13 +127,13 @@ def test_motor_rule_forced_and_allowed():
     data = _data(T=T, seed=5, forced=forced, allowed=allowed)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=1.0)
     p = 0.05  # long expected segments: without the rule the MAP would not cut at 4
-    segs = decode(exact.segment(model, data, p))
+    segs = decode(exact.exact_map_segmentation(model, data, p))
     assert 4 in [s for s, _, _ in segs]
     for s, e, q in segs:
         assert np.asarray(allowed)[s:e, q].all()
     want, want_segs = _brute_force(data, model, p)
     assert segs == want_segs
-    assert float(exact.segment(model, data, p).log_map) == pytest.approx(want, abs=1e-9)
+    assert float(exact.exact_map_segmentation(model, data, p).log_map) == pytest.approx(want, abs=1e-9)
 
 
 def test_log_bias_moves_changepoints():
@@ -141,12 +141,12 @@ def test_log_bias_moves_changepoints():
     data = _data(T=T, seed=7)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
     p = 0.1
-    plain = [s for s, _, _ in decode(exact.segment(model, data, p))[1:]]
+    plain = [s for s, _, _ in decode(exact.exact_map_segmentation(model, data, p))[1:]]
     target = next(t for t in range(2, T - 1) if t not in plain)
     bias = np.full(T, -5.0)
     bias[target] = 5.0
     biased_data = data._replace(log_bias=jnp.asarray(bias))
-    biased = exact.segment(model, biased_data, p)
+    biased = exact.exact_map_segmentation(model, biased_data, p)
     assert target in [s for s, _, _ in decode(biased)[1:]]
     want, want_segs = _brute_force(biased_data, model, p)
     assert decode(biased) == want_segs
@@ -157,7 +157,7 @@ def test_infeasible_everywhere_is_minus_inf():
     allowed = np.ones((6, 2), bool)
     allowed[3] = False  # no abstraction may explain step 3
     data = _data(T=6, allowed=allowed)
-    result = exact.segment(BayesLinear(delta=0.1, u=1.0, v=2.0), data, 0.2)
+    result = exact.exact_map_segmentation(BayesLinear(delta=0.1, u=1.0, v=2.0), data, 0.2)
     assert float(result.log_map) == -np.inf
 
 
@@ -167,7 +167,7 @@ def test_padding_is_ignored():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=1.0)
     short = SegmentationData(*(x[:9] for x in data))
     padded = data._replace(valid=jnp.arange(12) < 9)
-    a, b = exact.segment(model, short, 0.2), exact.segment(model, padded, 0.2)
+    a, b = exact.exact_map_segmentation(model, short, 0.2), exact.exact_map_segmentation(model, padded, 0.2)
     assert decode(a) == decode(b)
     assert int(b.num_steps) == 9
     assert float(a.log_map) == pytest.approx(float(b.log_map), abs=1e-9)
@@ -192,7 +192,7 @@ def test_longer_demonstration_against_dynamic_programme():
         best[e] = np.max(best[:e, None] + ev[:e, e] + ((n - 1) * np.log1p(-p) + np.log(p))[:, None])
     n = T - np.arange(T)
     want = np.max(best[:T, None] + ev[:, T] + ((n - 1) * np.log1p(-p))[:, None])
-    result = exact.segment(model, data, p)
+    result = exact.exact_map_segmentation(model, data, p)
     assert float(result.log_map) == pytest.approx(want, abs=1e-8, rel=1e-12)
     segs = decode(result)
     assert segmentation_log_map(data, model, p, segs) == pytest.approx(want, abs=1e-8, rel=1e-12)

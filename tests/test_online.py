@@ -20,12 +20,14 @@ import numpy as np
 import pytest
 from _oracles import raw_segment_evidence
 
-from cst_bayes import SegmentationData
-from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes import CSTConfig, SegmentationData
+from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.inference import online
+from cst_bayes.inference.data import stack_padded
 from cst_bayes.inference.evidence import evidence_matrix
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
+from cst_bayes.segmentation.pipeline import online_params
 from models.bayes_linear import BayesLinear
 
 TOL = 1e-9
@@ -124,7 +126,7 @@ def exact_segments(data, model, p):
         from cst_bayes.inference import exact
     except ImportError:  # built in parallel; the NumPy Viterbi is an equal oracle
         return numpy_viterbi(data, model, p)
-    res = exact.segment(model, data, p)
+    res = exact.exact_map_segmentation(model, data, p)
     return float(res.log_map), decode(res)
 
 
@@ -135,7 +137,7 @@ def test_unpruned_equals_brute_force(gamma):
     model = BayesLinear(delta=0.5, u=0.5, v=2.0, gamma=gamma)
     p = 1 / 4
     best, segs = brute_force(data, model, p)
-    res = online.segment(model, data, unpruned(p, 9, 2), jax.random.key(0))
+    res = online.online_map_segmentation(model, data, unpruned(p, 9, 2), jax.random.key(0))
     assert decode(res) == segs
     assert abs(float(res.log_map) - best) < TOL
     assert abs(segmentation_log_map(data, model, p, segs) - best) < TOL
@@ -149,7 +151,7 @@ def test_unpruned_equals_brute_force_with_motor_rule_and_bias():
     model = BayesLinear(delta=0.5, u=0.5, v=2.0, gamma=0.8)
     p = 1 / 3
     best, segs = brute_force(data, model, p)
-    res = online.segment(model, data, unpruned(p, 9, 2), 0)
+    res = online.online_map_segmentation(model, data, unpruned(p, 9, 2), 0)
     assert decode(res) == segs
     assert abs(float(res.log_map) - best) < TOL
 
@@ -161,7 +163,7 @@ def test_unpruned_equals_numpy_viterbi_T200(gamma):
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=gamma)
     p = 1 / 50
     best, segs = numpy_viterbi(data, model, p)
-    res = online.segment(model, data, unpruned(p, T, Q), 0)
+    res = online.online_map_segmentation(model, data, unpruned(p, T, Q), 0)
     assert decode(res) == segs
     assert abs(float(res.log_map) - best) < TOL
     assert abs(segmentation_log_map(data, model, p, segs) - best) < 1e-8
@@ -175,7 +177,7 @@ def test_unpruned_equals_exact_viterbi_T200_with_motor_rule():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.7)
     p = 1 / 40
     best, segs = exact_segments(data, model, p)
-    res = online.segment(model, data, unpruned(p, T, Q), 0)
+    res = online.online_map_segmentation(model, data, unpruned(p, T, Q), 0)
     assert decode(res) == segs
     assert abs(float(res.log_map) - best) < TOL
 
@@ -184,7 +186,7 @@ def test_log_map_is_the_score_of_the_returned_segmentation():
     data, _, _ = switching_data(300, 3, 3, seed=11)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
     params = online.OnlineParams(p=1 / 60, max_particles=40, resample_to=20)
-    res = online.segment(model, data, params, 5)
+    res = online.online_map_segmentation(model, data, params, 5)
     segs = decode(res)
     assert abs(segmentation_log_map(data, model, params.p, segs) - float(res.log_map)) < 1e-8
 
@@ -197,7 +199,7 @@ def test_motor_rule_forces_a_changepoint_at_every_switch():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
     # a very long expected length: changepoints are costly, yet every switch is one
     params = online.OnlineParams(p=1 / 5000, max_particles=40, resample_to=20)
-    segs = decode(online.segment(model, data, params, 0))
+    segs = decode(online.online_map_segmentation(model, data, params, 0))
     starts = {s for s, _, _ in segs}
     assert set(forced.tolist()) <= starts
     allowed = np.asarray(data.allowed)
@@ -210,7 +212,7 @@ def test_disallowed_abstraction_is_never_used():
     allowed[:, 1] = False
     data = data._replace(allowed=jnp.asarray(allowed))
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
-    res = online.segment(model, data, online.OnlineParams(1 / 40, 30, 15), 0)
+    res = online.online_map_segmentation(model, data, online.OnlineParams(1 / 40, 30, 15), 0)
     assert all(q != 1 for _, _, q in decode(res))
 
 
@@ -225,7 +227,7 @@ def _chunks(data, sizes):
 
 
 def _pad_chunk(chunk, n):
-    return jax.tree.map(lambda x: x[0], online.prepare_many([chunk], length=n))
+    return jax.tree.map(lambda x: x[0], stack_padded([chunk], length=n))
 
 
 @pytest.mark.slow
@@ -235,7 +237,7 @@ def test_streaming_equals_batch():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.5)
     params = online.OnlineParams(p=1 / 40, max_particles=30, resample_to=15)
     key = jax.random.key(42)
-    batch = online.segment(model, data, params, key)
+    batch = online.online_map_segmentation(model, data, params, key)
     assert int(batch.num_segments) >= 3
     # a robot's fixed chunks of 8 steps, the last one padded with invalid steps
     state = online.init(model, 3, 3, params, key)
@@ -256,8 +258,8 @@ def test_reproducible_from_the_seed():
     data, _, _ = switching_data(300, 3, 3, seed=8)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
     params = online.OnlineParams(p=1 / 30, max_particles=12, resample_to=6)
-    a = online.segment(model, data, params, jax.random.key(3))
-    b = online.segment(model, data, params, jax.random.key(3))
+    a = online.online_map_segmentation(model, data, params, jax.random.key(3))
+    b = online.online_map_segmentation(model, data, params, jax.random.key(3))
     assert decode(a) == decode(b) and float(a.log_map) == float(b.log_map)
     # small N forces many resamplings: other seeds keep other particles
     def survivors(seed):
@@ -277,10 +279,10 @@ def test_segment_many_equals_one_by_one():
     params = online.OnlineParams(p=1 / 40, max_particles=30, resample_to=15)
     datas = [switching_data(T, 3, 3, seed=T, motor=T % 2 == 0)[0] for T in (90, 150, 121)]
     keys = jax.random.split(jax.random.key(0), 3)
-    batch = online.segment_many(model, online.prepare_many(datas), params, keys)
+    batch = online.online_map_segmentation_batch(model, stack_padded(datas), params, keys)
     assert batch.log_map.shape == (3,)
     for d, k, r in zip(datas, keys, unstack(batch), strict=True):
-        one = online.segment(model, d, params, k)
+        one = online.online_map_segmentation(model, d, params, k)
         assert decode(r) == decode(one)
         assert abs(float(r.log_map) - float(one.log_map)) < 1e-12
         assert int(r.num_steps) == d.phi.shape[0]
@@ -303,9 +305,9 @@ def test_segment_many_sharded_over_four_devices():
         params = online.OnlineParams(p=1 / 40, max_particles=20, resample_to=10)
         datas = [switching_data(T, 2, 2, seed=T)[0] for T in (60, 80, 70, 50, 90)]
         keys = jax.random.split(jax.random.key(1), 5)
-        batch = online.segment_many(model, online.prepare_many(datas), params, keys)
+        batch = online.online_map_segmentation_batch(model, stack_padded(datas), params, keys)
         for d, k, r in zip(datas, keys, unstack(batch)):
-            one = online.segment(model, d, params, k)
+            one = online.online_map_segmentation(model, d, params, k)
             assert decode(r) == decode(one), (decode(r), decode(one))
             assert abs(float(r.log_map) - float(one.log_map)) < 1e-12
         print("SHARDED-OK", len(batch.log_map.sharding.device_set))
@@ -320,27 +322,25 @@ def test_segment_many_sharded_over_four_devices():
     assert "SHARDED-OK" in out.stdout
 
 
-def test_prepare_many_pads_with_invalid_steps():
+def test_stack_padded_pads_with_invalid_steps():
     datas = [switching_data(T, 2, 2, seed=T)[0] for T in (20, 35)]
-    batch = online.prepare_many(datas)
+    batch = stack_padded(datas)
     assert batch.phi.shape == (2, 35, 2, 2)
     assert np.asarray(batch.valid).sum(axis=1).tolist() == [20, 35]
     assert not np.asarray(batch.forced)[0, 20:].any()
     with pytest.raises(DemonstrationError, match="length"):
-        online.prepare_many(datas, length=30)
+        stack_padded(datas, length=30)
     other = switching_data(20, 3, 2, seed=1)[0]
     with pytest.raises(DemonstrationError, match="Q, m"):
-        online.prepare_many([datas[0], other])
+        stack_padded([datas[0], other])
 
 
 def test_params_validation():
-    class Cfg:
-        p, max_particles, resample_to, resampler = 1 / 50, 120, 60, "stratified_optimal"
-
-    assert online.OnlineParams.from_config(Cfg) == online.OnlineParams(1 / 50, 120, 60)
+    cfg = CSTConfig(expected_length=50, max_particles=120, resample_to=60)
+    assert online_params(cfg) == online.OnlineParams(1 / 50, 120, 60)
     with pytest.raises(ConfigError, match="resample_to"):
         online.OnlineParams(0.1, 10, 10).checked()
-    with pytest.raises(ConfigError, match="resampler"):
+    with pytest.raises(PluginError, match="resampler"):
         online.OnlineParams(0.1, 10, 5, "multinomial").checked()
     with pytest.raises(ConfigError, match="p must"):
         online.OnlineParams(0.0, 10, 5).checked()
@@ -349,7 +349,7 @@ def test_params_validation():
 def test_result_is_a_map_segmentation_with_padded_buffers():
     data, _, _ = switching_data(100, 2, 2, seed=9)
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
-    res = online.segment(model, data, online.OnlineParams(1 / 30, 20, 10), 0)
+    res = online.online_map_segmentation(model, data, online.OnlineParams(1 / 30, 20, 10), 0)
     assert isinstance(res, MapSegmentation)
     k = int(res.num_segments)
     assert res.starts.shape == (100,) and res.starts.dtype == jnp.int32
@@ -365,10 +365,10 @@ def _same_up_to(a, b, tol):
 
 @pytest.mark.slow
 def test_n120_matches_exact_on_point_robot_demonstrations():
-    synthetic = pytest.importorskip("cst_bayes.synthetic")
+    synthetic = pytest.importorskip("cst_bayes.domains.synthetic")
     cfg = synthetic.point_robot_config(objects=("door", "key", "lock"))
     model, library = cfg.build_model(), cfg.build_library()
-    params = online.OnlineParams.from_config(cfg)
+    params = online_params(cfg)
     assert (params.max_particles, params.resample_to) == (120, 60)
     sequences = [("door", "key", "lock"), ("key", "door", "lock"), ("lock", "key", "door", "key")]
     frames = [synthetic.point_robot(s, sequence=sequences[s % 3])[0] for s in range(21)]
@@ -376,8 +376,8 @@ def test_n120_matches_exact_on_point_robot_demonstrations():
     # every demonstration in one compiled call; its padding is skipped (segment_many == one
     # by one is tested above)
     keys = jax.random.split(jax.random.key(0), len(datas))
-    batch = online.prepare_many(datas)
-    got = unstack(online.segment_many(model, batch, params, keys))
+    batch = stack_padded(datas)
+    got = unstack(online.online_map_segmentation_batch(model, batch, params, keys))
     misses = []
     for seed, res in enumerate(got):
         # the exact Viterbi is causal and backtracks from the last valid step, so trailing
@@ -392,15 +392,15 @@ def test_n120_matches_exact_on_point_robot_demonstrations():
 
 @pytest.mark.slow
 def test_n120_matches_exact_on_piecewise_linear_signal():
-    synthetic = pytest.importorskip("cst_bayes.synthetic")
+    synthetic = pytest.importorskip("cst_bayes.domains.synthetic")
     cfg = synthetic.piecewise_linear_config()
     model, library = cfg.build_model(), cfg.build_library()
-    params = online.OnlineParams.from_config(cfg)
+    params = online_params(cfg)
     for seed in (0, 2, 3):
         frame, truth = synthetic.piecewise_linear(1000, seed)
         data = library.prepare(cfg.demonstration(frame))
         _, exact = exact_segments(data, model, cfg.p)
-        got = decode(online.segment(model, data, params, seed))
+        got = decode(online.online_map_segmentation(model, data, params, seed))
         assert len(exact) >= 6
         assert _same_up_to(got, exact, 3), (seed, got, exact)
 
@@ -410,9 +410,9 @@ def test_equal_shapes_do_not_recompile():
     params = online.OnlineParams(p=1 / 30, max_particles=20, resample_to=10)
     first, _, _ = switching_data(80, 2, 2, seed=1)
     second, _, _ = switching_data(80, 2, 2, seed=2)
-    online.segment(model, first, params, 0)
+    online.online_map_segmentation(model, first, params, 0)
     size = online._segment_jit._cache_size()
-    online.segment(model, second, params, jax.random.key(7))
-    online.segment(model, first, online.OnlineParams(p=1 / 30, max_particles=20,
+    online.online_map_segmentation(model, second, params, jax.random.key(7))
+    online.online_map_segmentation(model, first, online.OnlineParams(p=1 / 30, max_particles=20,
                                                      resample_to=10), 3)
     assert online._segment_jit._cache_size() == size

@@ -85,9 +85,9 @@ def test_thirdparty_plugins_used_by_name_from_a_config_file(thirdparty, tmp_path
     assert type(model).__name__ == "KnownNoiseRegression"
     data = library.prepare(demo)
     assert data.phi.shape == (40, 1, 4)
-    from cst_bayes.segmentation import segment
+    from cst_bayes import segment
 
-    chain = segment(demo, library, model, cfg, method="exact")
+    chain = segment(demo, cfg, method="exact")
     assert chain.abstractions[0] == "bumps"
     assert any(abs(c - 20) <= 2 for c in chain.changepoints)
 

@@ -20,13 +20,13 @@ import pytest
 from _oracles import raw_segment_evidence
 from scipy.special import logsumexp
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference import exact
 from cst_bayes.inference import posterior as P
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
-from cst_bayes.posterior import SegmentationPosterior, online_filter
+from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
 from models.bayes_linear import BayesLinear
 
 FIXTURE = Path(__file__).parent / "fixtures" / "hildensia_changepoint.npz"
@@ -115,7 +115,7 @@ def test_recursion_equals_full_enumeration(T, seed, motor):
     assert float(post.count_mean) == pytest.approx(mean, abs=1e-9)
     assert float(post.count_var) == pytest.approx(
         float(np.sum(count * np.arange(T + 1) ** 2)) - mean**2, abs=1e-9)
-    mapseg = decode(P.map_segmentation(post.forward))
+    mapseg = decode(P.viterbi_from_forward(post.forward))
     assert mapseg == best
     assert float(post.forward.map_log) == pytest.approx(best_val, abs=1e-9)
     # the oracle follows the convention of score.py
@@ -148,15 +148,15 @@ def test_block_size_and_count_window_do_not_change_the_answer():
 @pytest.mark.slow
 def test_map_equals_exact_viterbi():
     """The posterior's max-product pass and the exact Viterbi agree (segments; log_map 1e-9)."""
-    from cst_bayes.synthetic import piecewise_linear, piecewise_linear_config
+    from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
 
     frame, _ = piecewise_linear(400, seed=4, mean_length=60)
     cfg = piecewise_linear_config(mean_length=60)
     data = cfg.build_library().prepare(cfg.demonstration(frame))
     model = cfg.build_model()
     post = P.posterior_arrays(data, model, cfg.p)
-    ours = P.map_segmentation(post.forward)
-    theirs = exact.segment(data=data, model=model, p=cfg.p)
+    ours = P.viterbi_from_forward(post.forward)
+    theirs = exact.exact_map_segmentation(data=data, model=model, p=cfg.p)
     assert decode(ours) == decode(theirs)
     assert float(ours.log_map) == pytest.approx(float(theirs.log_map), abs=1e-9)
     assert float(ours.log_map) == pytest.approx(
@@ -211,7 +211,7 @@ def test_online_filter_equals_forward_pass_and_particles_bound_memory():
     big = P.filter_scan(data, model, 0.3, jax.random.key(0), max_particles=T, resample_to=5)
     np.testing.assert_allclose(np.asarray(big.log_evidence), np.asarray(fw.log_evidence_prefix),
                                atol=1e-10)
-    from cst_bayes.synthetic import piecewise_linear, piecewise_linear_config
+    from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
 
     frame, _ = piecewise_linear(300, seed=1, mean_length=50)
     cfg = piecewise_linear_config(mean_length=50)
@@ -312,7 +312,7 @@ def test_point_robot_posterior_recovers_the_objects():
     """On a Figure-5 demonstration (door, key, lock) the most probable abstraction over the
     middle half of each true segment is its object, with probability > 0.8 (measured >= 0.877:
     late in the lock approach the key's features explain the returns almost as well)."""
-    from cst_bayes.synthetic import point_robot, point_robot_config
+    from cst_bayes.domains.synthetic import point_robot, point_robot_config
 
     frame, truth = point_robot(seed=0)
     cfg = point_robot_config()

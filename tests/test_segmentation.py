@@ -10,7 +10,7 @@ import pytest
 from cst_bayes import CSTConfig, SkillChain
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference.score import segmentation_log_map
-from cst_bayes.segmentation import segment, segment_demo, segment_many
+from cst_bayes.segmentation import segment, segment_many
 
 # Three regimes, each explained by a different abstraction (gamma = 0: the signal itself).
 TRUTH = [(0, 70, "on_x"), (70, 150, "on_z"), (150, 220, "flat")]
@@ -69,7 +69,7 @@ def _check_chain(chain: SkillChain, frame: pd.DataFrame, config: CSTConfig, tol=
 @pytest.mark.parametrize("method", ["exact", "online"])
 def test_segment_tiles_and_matches_oracles(method):
     frame, config = _frame(0), _config()
-    chain = segment_demo(frame, config, method=method)
+    chain = segment(frame, config, method=method)
     assert chain.method == method
     assert [(s.start, s.end, s.abstraction) for s in chain] == TRUTH
     _check_chain(chain, frame, config)
@@ -77,7 +77,7 @@ def test_segment_tiles_and_matches_oracles(method):
 
 def test_json_round_trip():
     frame, config = _frame(1), _config()
-    chain = segment_demo(frame, config, method="exact")
+    chain = segment(frame, config, method="exact")
     model = config.build_model()
     back = SkillChain.from_json(chain.to_json(), model=model)
     assert back.log_map == chain.log_map and back.method == chain.method
@@ -94,8 +94,8 @@ def test_json_round_trip():
 def test_streaming_with_progress_equals_batch():
     frame, config = _frame(2), _config()
     seen = []
-    batch = segment_demo(frame, config, method="online", seed=3)
-    streamed = segment_demo(frame, config, method="online", seed=3, progress=seen.append)
+    batch = segment(frame, config, method="online", seed=3)
+    streamed = segment(frame, config, method="online", seed=3, progress=seen.append)
     assert sum(seen) == len(frame) and len(seen) == 1  # one 512-step chunk
     assert streamed.changepoints == batch.changepoints
     assert streamed.abstractions == batch.abstractions
@@ -120,7 +120,7 @@ def test_streaming_many_chunks(monkeypatch):
 
 def test_merge_statistics():
     frame, config = _frame(5), _config(merge=True)
-    chain = segment_demo(frame, config, method="exact")
+    chain = segment(frame, config, method="exact")
     merge_library, merge_model = config.build_merge_library(), config.build_merge_model()
     phi = np.asarray(merge_library.features(config.demonstration(frame, "d")))
     reward = frame["signal"].to_numpy()
@@ -130,30 +130,36 @@ def test_merge_statistics():
         want = merge_model.stats_of(phi[seg.start:seg.end, q], reward[seg.start:seg.end])
         for x, y in zip(seg.merge_stats, want, strict=True):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-9, atol=1e-9)
-    plain = segment_demo(frame, config, method="exact", with_merge=False)
+    plain = segment(frame, config, method="exact", with_merge=False)
     assert all(s.merge_stats is None for s in plain)
 
 
-def test_merge_library_must_match():
+def test_merge_statistics_use_the_given_library_at_the_merge_order():
+    """With ``library=`` the merge basis is that library at ``[merge] order`` (not the
+    config's abstractions): the statistics equal a batch recomputation on its features."""
     frame, config = _frame(5), _config(merge=True)
     other = CSTConfig.from_dict({**_config().to_dict(), "abstraction": [
         {"name": "only", "columns": ["x"], "basis": "polynomial", "order": 1}]})
-    demo = config.demonstration(frame, "d")
-    with pytest.raises(ConfigError, match="merge library"):
-        segment(demo, config.build_library(), config.build_model(), config, "exact",
-                merge_library=other.build_library(), merge_model=config.build_merge_model())
-    with pytest.raises(ConfigError, match="both"):
-        segment(demo, config.build_library(), config.build_model(), config, "exact",
-                merge_model=config.build_merge_model())
+    library = other.build_library()
+    chain = segment(config.demonstration(frame, "d"), config, "exact", library=library)
+    assert chain.abstractions == ["only"] * len(chain)
+    merge_library = library.with_options(order=config.merge.order)
+    phi = np.asarray(merge_library.features(config.demonstration(frame, "d")))
+    merge_model = config.build_merge_model()
+    reward = frame["signal"].to_numpy()
+    for seg in chain:
+        want = merge_model.stats_of(phi[seg.start:seg.end, 0], reward[seg.start:seg.end])
+        for x, y in zip(seg.merge_stats, want, strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-9, atol=1e-9)
 
 
 def test_log_bias_moves_changepoint_and_is_validated():
     frame, config = _frame(6), _config()
-    plain = segment_demo(frame, config, method="exact")
+    plain = segment(frame, config, method="exact")
     assert plain.changepoints == [70, 150]
     bias = np.zeros(len(frame))
     bias[60] = 40.0  # a strong pull towards a changepoint at 60
-    biased = segment_demo(frame, config, method="exact", log_bias=bias)
+    biased = segment(frame, config, method="exact", log_bias=bias)
     assert 60 in biased.changepoints
     library, model = config.build_library(), config.build_model()
     data = library.prepare(config.demonstration(frame, "d"))._replace(log_bias=bias)
@@ -161,15 +167,15 @@ def test_log_bias_moves_changepoint_and_is_validated():
     assert biased.log_map == pytest.approx(segmentation_log_map(data, model, config.p, segs),
                                            abs=1e-9, rel=0)
     with pytest.raises(DemonstrationError, match="log_bias must have shape"):
-        segment_demo(frame, config, method="exact", log_bias=np.zeros(3))
+        segment(frame, config, method="exact", log_bias=np.zeros(3))
     with pytest.raises(DemonstrationError, match="NaN"):
-        segment_demo(frame, config, method="exact", log_bias=np.full(len(frame), np.nan))
+        segment(frame, config, method="exact", log_bias=np.full(len(frame), np.nan))
 
 
 @pytest.mark.parametrize("method", ["exact", "online"])
 def test_motor_switch_is_a_changepoint(method):
     frame, config = _frame(7, motor=True), _config(motor=True)
-    chain = segment_demo(frame, config, method=method)
+    chain = segment(frame, config, method=method)
     assert 110 in chain.changepoints
     _check_chain(chain, frame, config)
 
@@ -181,7 +187,7 @@ def test_segment_many_equals_one_by_one():
     many = segment_many(frames, config, method="online", seed=0)
     keys = jax.random.split(jax.random.key(0), 3)
     for frame, key, chain in zip(frames, keys, many, strict=True):
-        one = segment_demo(frame, config, method="online", seed=key)
+        one = segment(frame, config, method="online", seed=key)
         assert chain.changepoints == one.changepoints
         assert chain.abstractions == one.abstractions
         assert chain.log_map == pytest.approx(one.log_map, abs=1e-9, rel=0)
@@ -193,8 +199,8 @@ def test_segment_many_equals_one_by_one():
 def test_bad_method_and_input():
     frame, config = _frame(0), _config()
     with pytest.raises(ConfigError, match="unknown segmentation method"):
-        segment_demo(frame, config, method="viterbi")
+        segment(frame, config, method="viterbi")
     with pytest.raises(DemonstrationError, match="expected a Demonstration"):
-        segment_demo(frame.to_numpy(), config)
+        segment(frame.to_numpy(), config)
     with pytest.raises(DemonstrationError, match="no demonstrations"):
         segment_many([], config)

@@ -19,9 +19,9 @@ from sklearn.model_selection import KFold, cross_val_score, train_test_split
 
 from cst_bayes import CSTConfig, MergeConfig, Segment, SkillChain, synthetic
 from cst_bayes.inference.evidence import segment_stats
-from cst_bayes.priors import truncated_returns
-from cst_bayes.skill import POLICY_ALPHAS, Skill, policy_basis
-from cst_bayes.tree import SkillForest, merge_chain
+from cst_bayes.returns import truncated_returns
+from cst_bayes.trees.skill import POLICY_ALPHAS, Skill, policy_basis
+from cst_bayes.trees import SkillForest, merge_chain
 
 ACTIONS = ("vx", "vy")
 INITIATION_RATE = 0.9

@@ -15,20 +15,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cst_bayes import CSTConfig, Demonstration, MergeConfig, Segment, SkillChain, synthetic
+from cst_bayes import CSTConfig, Demonstration, MergeConfig, Segment, SkillChain
+from cst_bayes.domains import synthetic
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError, PluginError
 from cst_bayes.inference.evidence import segment_stats
-from cst_bayes.overlap import bounding_box, get_overlap_test, register_overlap_test
-from cst_bayes.priors import truncated_returns
+from cst_bayes.plotting import plot_forest
+from cst_bayes.returns import truncated_returns
 from cst_bayes.segmentation import segment
-from cst_bayes.tree import (
-    SkillForest,
-    alignment_log_bias,
-    block_diagonal_stats,
-    build_tree,
-    log_evidence_blocks,
-    merge_chain,
-)
+from cst_bayes.trees import SkillForest, build_tree, merge_chain
+from cst_bayes.trees.alignment import alignment_log_bias
+from cst_bayes.trees.evidence import block_diagonal_stats, log_evidence_blocks
+from cst_bayes.trees.overlap import bounding_box, overlap_test
 
 ROBOT_MERGE = {"delta": 1e-4, "sigma2_v": 4.0, "beta_v": 100.0}
 
@@ -181,13 +178,17 @@ def test_overlap_plugins():
     assert bounding_box(a, np.array([[1.0, 1.0], [2.0, 2.0]]))  # touching boxes intersect
     assert not bounding_box(a, np.array([[0.5, 1.5], [0.6, 2.0]]))  # disjoint in one column
     assert not bounding_box(a, np.zeros((0, 2)))
-    assert get_overlap_test("numpy:array_equal") is np.array_equal
-    register_overlap_test("always_test", lambda x, y: True)
-    assert get_overlap_test("always_test")(a, a)
-    with pytest.raises(ConfigError, match="unknown test 'boxes'.*bounding_box"):
-        get_overlap_test("boxes")
-    with pytest.raises(PluginError, match="cannot load 'no_such_module:f'"):
-        get_overlap_test("no_such_module:f")
+    assert overlap_test("bounding_box") is bounding_box  # entry points, like a third party's
+    assert overlap_test("none")(a, a + 10.0)
+    def always(x, y):
+        return True
+    assert overlap_test(always) is always  # the Python API also takes a callable
+    with pytest.raises(PluginError, match="unknown overlap test plugin 'boxes'.*bounding_box"):
+        overlap_test("boxes")
+    with pytest.raises(ConfigError, match=r"\[merge\] overlap .*'bounding_box'.*'boxes'"):
+        MergeConfig(overlap="boxes")
+    with pytest.raises(ConfigError, match="overlap must be the name"):
+        overlap_test(3)
 
 
 # -- 4. Eq. 15 and the merged evidence against explicit bases ---------------------------------
@@ -284,8 +285,8 @@ def test_misaligned_demonstrations_merge_only_with_the_alignment_bias():
         return config.demonstration(frame, f"run{i}")
 
     def chain(d, log_bias=None):
-        return segment(d, library, model, config, method="exact", merge_library=mlib,
-                       merge_model=mmodel, log_bias=log_bias)
+        return segment(d, config, method="exact", with_merge=True, log_bias=log_bias,
+                       library=library, model=model)
 
     first = demo(0, (40.0, 200.0))
     forest0 = merge_chain(SkillForest(), chain(first), first, mlib, mmodel, config.merge)
@@ -335,8 +336,8 @@ def test_wait_segment_is_excised_and_reported():
     base, truth = robot_demo(config, 0)
     waiting, wtruth = robot_demo(config, 2, wait_steps=40)
     (wait_start, wait_end, _), = [t for t in wtruth if t[2] == "wait"]
-    chain = segment(waiting, library, model, config, method="exact", merge_library=mlib,
-                    merge_model=mmodel)
+    chain = segment(waiting, config, method="exact", with_merge=True, library=library,
+                    model=model)
     forest0 = merge_chain(SkillForest(), chain_from_truth(base, truth, mlib, mmodel), base,
                           mlib, mmodel, config.merge)
     forest = merge_chain(forest0, chain, waiting, mlib, mmodel, config.merge)
@@ -402,7 +403,7 @@ def test_plot_draws_tree_and_state_space(rng):
         demo, truth = robot_demo(config, seed, sequence=seq)
         forest = merge_chain(forest, chain_from_truth(demo, truth, library, model), demo,
                              library, model, config.merge)
-    fig = forest.plot()
+    fig = plot_forest(forest)
     tree_ax, map_ax = fig.axes[:2]
     assert len(tree_ax.child_axes) == len(forest.nodes)  # one map per skill (Figure 10)
     assert map_ax.get_xlabel() == "x" and map_ax.get_ylabel() == "y"

@@ -4,7 +4,8 @@ When a second demonstration is segmented in anticipation of merging it with a fi
 changepoints should fall where the first chain's did. The paper multiplies Eq. 10 (for a
 changepoint at step ``t``) by a density of the state at ``t``: a mixture of isotropic Gaussians
 centred at the states where the earlier chain had its changepoints. The detectors read that
-density as ``SegmentationData.log_bias``, added to the log probability of a changepoint at
+density as ``SegmentationData.log_bias`` (set it with
+:func:`~cst_bayes.inference.data.with_log_bias`), added to the log probability of a changepoint at
 ``t`` (the convention of :mod:`cst_bayes.inference.score`).
 
 A bias is any callable ``log_density(states (T, d)) -> (T,)``, pure ``jax.numpy``. The states
@@ -20,10 +21,10 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
 
-from cst_bayes.abstraction import SegmentationData
 from cst_bayes.errors import ConfigError, PluginError
+from cst_bayes.precision import float64
 
-__all__ = ["Bias", "GaussianMixtureBias", "with_bias"]
+__all__ = ["Bias", "GaussianMixtureBias"]
 
 Bias = Callable[[jnp.ndarray], jnp.ndarray]
 """A bias: ``log_density(states (T, d)) -> (T,)``."""
@@ -87,6 +88,7 @@ class GaussianMixtureBias:
             )
         return cls(states[idx].reshape(idx.size, states.shape[1]), variance)
 
+    @float64
     def __call__(self, states) -> jnp.ndarray:
         states = jnp.asarray(states, dtype=jnp.float64)
         K = self.centres.shape[0]
@@ -104,20 +106,3 @@ class GaussianMixtureBias:
     def __repr__(self) -> str:
         return f"GaussianMixtureBias(K={self.centres.shape[0]}, variance={self.variance})"
 
-
-def with_bias(data: SegmentationData, log_bias) -> SegmentationData:
-    """``data`` with its ``log_bias`` replaced (e.g. by ``bias(states)``).
-
-    Raises:
-        PluginError: when ``log_bias`` is not a ``(T,)`` array or holds NaN or ``+inf``.
-    """
-    log_bias = jnp.asarray(log_bias, dtype=jnp.float64)
-    T = data.phi.shape[0]
-    if log_bias.shape != (T,):
-        raise PluginError(f"log_bias must have shape ({T},) (one value per step), got "
-                          f"{log_bias.shape}")
-    bad = np.flatnonzero(np.isnan(np.asarray(log_bias)) | (np.asarray(log_bias) == np.inf))
-    if bad.size:
-        raise PluginError(f"log_bias is NaN or +inf at step {int(bad[0])}; a bias must return "
-                          "finite log densities (or -inf to forbid a changepoint)")
-    return data._replace(log_bias=log_bias)

@@ -7,7 +7,8 @@ observation (O(T |Q| m^2) per step, O(T^2 |Q| m^2) in all) and hands the ``(T, Q
 a recursion. Infeasible segments score ``-inf``: the abstraction is not allowed at one of its steps,
 or a forced changepoint (motor switch) falls strictly inside it.
 
-All functions assume every step is valid (no ``segment_many`` padding).
+All functions assume every step is valid (no :func:`~cst_bayes.inference.data.stack_padded`
+padding).
 """
 
 from __future__ import annotations
@@ -20,23 +21,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
+from cst_bayes.inference.pytree import broadcast, select
+from cst_bayes.precision import float64
 
 __all__ = ["scan_evidence", "evidence_matrix", "segment_evidence_from", "segment_stats",
            "stacked_segment_stats", "stacked_log_evidence"]
 
 
-def _broadcast(stats: Any, shape: tuple[int, ...]) -> Any:
-    return jax.tree.map(lambda x: jnp.broadcast_to(x, shape + x.shape), stats)
-
-
-def _select(mask: jnp.ndarray, new: Any, old: Any) -> Any:
-    def pick(a, b):
-        return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
-
-    return jax.tree.map(pick, new, old)
-
-
+@float64
 @partial(jax.jit, static_argnames=("model", "body"))
 def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     """Run ``carry, out = body(carry, t, ev_t)`` for ``t = 0..T-1``.
@@ -60,7 +53,7 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     def step(carry, t):
         stats, feasible, user = carry
         active = starts <= t
-        stats = _select(active, update(stats, data.phi[t], data.reward[t]), stats)
+        stats = select(active, update(stats, data.phi[t], data.reward[t]), stats)
         cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
         feasible = jnp.where((starts == t)[:, None], data.allowed[t][None, :], cont)
         ev = evidence(stats, (t + 1 - starts).astype(data.phi.dtype))
@@ -68,7 +61,7 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
         user, out = body(user, t, ev)
         return (stats, feasible, user), out
 
-    stats0 = _broadcast(model.init(m), (T, Q))
+    stats0 = broadcast(model.init(m), (T, Q))
     feasible0 = jnp.zeros((T, Q), dtype=bool)
     (_, _, carry), outs = jax.lax.scan(step, (stats0, feasible0, init), jnp.arange(T))
     return carry, outs
@@ -78,12 +71,14 @@ def _emit_row(carry, t, ev):
     return carry, ev
 
 
+@float64
 def evidence_matrix(model, data: SegmentationData) -> jnp.ndarray:
     """``E[s, e - 1, q] = log P([s, e) | q)`` for all segments; ``(T, T, Q)``, small ``T`` only."""
     _, rows = scan_evidence(model, data, _emit_row, jnp.zeros(()))
     return jnp.transpose(rows, (1, 0, 2))
 
 
+@float64
 @partial(jax.jit, static_argnames=("model",))
 def segment_evidence_from(model, data: SegmentationData, start) -> jnp.ndarray:
     """``out[e - 1, q] = log P([start, e) | q)`` for every end ``e > start``; ``-inf`` before.
@@ -97,14 +92,14 @@ def segment_evidence_from(model, data: SegmentationData, start) -> jnp.ndarray:
     def step(carry, t):
         stats, feasible = carry
         on = t >= start
-        stats = _select(jnp.broadcast_to(on, (Q,)), update(stats, data.phi[t], data.reward[t]),
+        stats = select(jnp.broadcast_to(on, (Q,)), update(stats, data.phi[t], data.reward[t]),
                         stats)
         cont = feasible & data.allowed[t] & ~data.forced[t]
         feasible = jnp.where(t == start, data.allowed[t], cont)
         ev = evidence(stats, (t + 1 - start).astype(data.phi.dtype))
         return (stats, feasible), jnp.where(on & feasible, ev, -jnp.inf)
 
-    init = (_broadcast(model.init(m), (Q,)), jnp.zeros(Q, dtype=bool))
+    init = (broadcast(model.init(m), (Q,)), jnp.zeros(Q, dtype=bool))
     _, out = jax.lax.scan(step, init, jnp.arange(T))
     return out
 
@@ -116,17 +111,18 @@ def _segment_stats(model, phi, reward, seg_id, model_id, is_start, is_end, num_s
 
     def step(carry, t):
         cur, buf = carry
-        cur = _select(is_start[t], empty, cur)
+        cur = select(is_start[t], empty, cur)
         cur = model.update(cur, phi[t, model_id[t]], reward[t])
         k = seg_id[t]
         buf = jax.tree.map(lambda B, c: B.at[k].set(jnp.where(is_end[t], c, B[k])), buf, cur)
         return (cur, buf), None
 
-    buf0 = _broadcast(empty, (num_segments,))
+    buf0 = broadcast(empty, (num_segments,))
     (_, buf), _ = jax.lax.scan(step, (empty, buf0), jnp.arange(phi.shape[0]))
     return buf
 
 
+@float64
 def stacked_segment_stats(
     model, phi: jnp.ndarray, reward: jnp.ndarray, segments: Sequence[tuple[int, int, int]]
 ) -> Any:
@@ -144,12 +140,14 @@ def stacked_segment_stats(
                           len(segments))
 
 
+@float64
 @partial(jax.jit, static_argnames=("model",))
 def stacked_log_evidence(model, stats: Any, n: jnp.ndarray) -> jnp.ndarray:
     """``log_evidence`` of stacked statistics (leading segment axis) with lengths ``n``."""
     return jax.vmap(model.log_evidence)(stats, n)
 
 
+@float64
 def segment_stats(
     model, phi: jnp.ndarray, reward: jnp.ndarray, segments: Sequence[tuple[int, int, int]]
 ) -> list[Any]:

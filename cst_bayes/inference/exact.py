@@ -29,14 +29,44 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import scan_evidence
 from cst_bayes.inference.result import MapSegmentation, backtrack
-from cst_bayes.inference.score import log_g, log_survival
+from cst_bayes.inference.score import log_g, log_survival, next_changepoint_bias
+from cst_bayes.precision import float64
 
-__all__ = ["viterbi_tables", "segment"]
+__all__ = ["viterbi_step", "viterbi_tables", "exact_map_segmentation"]
 
 
+def viterbi_step(map_values: jnp.ndarray, t, ev_t: jnp.ndarray, p: float, bias_next_t):
+    """One max-product step: ``MAP[t+1]`` of Eq. 11 from the evidence row ``ev_t`` (jittable).
+
+    Shared by :func:`viterbi_tables` and the exact posterior's forward pass
+    (:func:`cst_bayes.inference.posterior.forward`), which runs it in the same scan as the
+    sum-product recursion.
+
+    Args:
+        map_values: ``(T + 1,)`` ``MAP[s]`` so far (``-inf`` beyond ``t``).
+        t: the step.
+        ev_t: ``(T, Q)`` ``log P([s, t+1) | q)``, ``-inf`` where infeasible.
+        p: ``1/k``.
+        bias_next_t: ``log_bias[t + 1]`` (0 after the last step).
+
+    Returns:
+        ``(map_values, best_pos, best_model, base)``: ``MAP[t+1]`` written in; the start and
+        abstraction of its argmax (int32); ``base[s, q] = MAP[s] + ev_t[s, q] - log|Q|``.
+    """
+    T, Q = ev_t.shape
+    starts = jnp.arange(T)
+    n = (t + 1 - starts)[:, None]  # length of [s, t+1)
+    base = map_values[:T, None] + ev_t - jnp.log(Q)  # (T, Q)
+    cont = jnp.where(starts[:, None] <= t, base + log_g(n, p), -jnp.inf)
+    flat = jnp.argmax(cont.reshape(-1))
+    map_values = map_values.at[t + 1].set(cont.reshape(-1)[flat] + bias_next_t)
+    return map_values, (flat // Q).astype(jnp.int32), (flat % Q).astype(jnp.int32), base
+
+
+@float64
 @partial(jax.jit, static_argnames=("model", "p"))
 def viterbi_tables(model, data: SegmentationData, p: float):
     """Run the exact recursion over every step.
@@ -52,34 +82,28 @@ def viterbi_tables(model, data: SegmentationData, p: float):
         ``t``; ``final[t]`` the log MAP value of the whole demonstration if it ended after step
         ``t`` (so ``final[T_valid - 1]`` is ``log_map``).
     """
-    T, Q = data.phi.shape[:2]
-    log_q = jnp.log(Q)
+    T = data.phi.shape[0]
     starts = jnp.arange(T)
-    # log_bias of a changepoint at t+1, for t = 0..T-1 (nothing after the last step).
-    bias_next = jnp.concatenate([data.log_bias[1:], jnp.zeros(1)])
+    bias_next = next_changepoint_bias(data.log_bias)
 
     def body(map_values, t, ev_t):
-        n = (t + 1 - starts)[:, None]  # length of [s, t+1)
-        base = map_values[:T, None] + ev_t - log_q  # (T, Q)
-        cont = jnp.where(starts[:, None] <= t, base + log_g(n, p), -jnp.inf)
-        flat = jnp.argmax(cont.reshape(-1))
-        best_s, best_q = flat // Q, flat % Q
-        new_map = cont.reshape(-1)[flat] + bias_next[t]
+        map_values, best_s, best_q, base = viterbi_step(map_values, t, ev_t, p, bias_next[t])
+        n = (t + 1 - starts)[:, None]
         final = jnp.max(jnp.where(starts[:, None] <= t, base + log_survival(n, p), -jnp.inf))
-        map_values = map_values.at[t + 1].set(new_map)
-        return map_values, (best_s.astype(jnp.int32), best_q.astype(jnp.int32), final)
+        return map_values, (best_s, best_q, final)
 
     init = jnp.full(T + 1, -jnp.inf).at[0].set(0.0)
     map_values, (best_pos, best_model, final) = scan_evidence(model, data, body, init)
     return map_values, best_pos, best_model, final
 
 
-def segment(model, data: SegmentationData, p: float) -> MapSegmentation:
+@float64
+def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmentation:
     """Exact MAP segmentation of one demonstration (the offline Viterbi).
 
     Args:
         model: the segment model (the argument order of
-            :func:`cst_bayes.inference.online.segment`).
+            :func:`cst_bayes.inference.online.online_map_segmentation`).
         data: from :meth:`~cst_bayes.AbstractionLibrary.prepare`; its ``log_bias`` is added to
             the log probability of a changepoint at each step.
         p: ``1/k``.
@@ -92,13 +116,13 @@ def segment(model, data: SegmentationData, p: float) -> MapSegmentation:
     Example: a signal whose mean jumps at step 5 (gamma = 0 regresses the signal itself).
 
     >>> import jax.numpy as jnp, numpy as np
-    >>> from cst_bayes.abstraction import SegmentationData
+    >>> from cst_bayes.inference.data import SegmentationData
     >>> from cst_bayes.inference.result import decode
     >>> from models.bayes_linear import BayesLinear
     >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
     >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
     ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
-    >>> result = segment(BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), data, p=0.1)
+    >>> result = exact_map_segmentation(BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), data, p=0.1)
     >>> decode(result)
     [(0, 5, 0), (5, 10, 0)]
     """

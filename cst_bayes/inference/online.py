@@ -31,17 +31,17 @@ The motor rule (Section 6.1): particles are created at ``t`` only for abstractio
 ``allowed[t, q]``; particles whose abstraction is not allowed at ``t`` die; ``forced[t]`` (a
 switch of motor mode) kills every existing particle before the new ones are created, so the
 switch is always a changepoint. Steps with ``valid[t] == False`` (the padding of
-:func:`segment_many`) leave the state unchanged.
+:func:`~cst_bayes.inference.data.stack_padded`) leave the state unchanged.
 
 Two APIs share one step function: streaming (:func:`init`, :func:`step` on chunks,
-:func:`finalize`) and batch (:func:`segment`, :func:`segment_many`); they give identical
+:func:`finalize`) and batch (:func:`online_map_segmentation`, :func:`online_map_segmentation_batch`); they give identical
 results. Functions take the model and :class:`OnlineParams` as static arguments of ``jit``:
 models are hashed by identity, so reuse one model object to reuse the compiled code.
 
 Example: a signal whose mean jumps at step 30 (gamma = 0, a constant basis).
 
 >>> import jax, jax.numpy as jnp, numpy as np
->>> from cst_bayes import SegmentationData
+>>> from cst_bayes.inference.data import SegmentationData
 >>> from models.bayes_linear import BayesLinear
 >>> T = 60
 >>> y = np.where(np.arange(T) < 30, 0.0, 5.0) + np.random.default_rng(0).normal(0, 0.3, T)
@@ -51,13 +51,12 @@ Example: a signal whose mean jumps at step 30 (gamma = 0, a constant basis).
 >>> model = BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0)
 >>> params = OnlineParams(p=1 / 50, max_particles=20, resample_to=10)
 >>> from cst_bayes.inference.result import decode
->>> decode(segment(model, data, params, jax.random.key(0)))
+>>> decode(online_map_segmentation(model, data, params, jax.random.key(0)))
 [(0, 30, 0), (30, 60, 0)]
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from functools import partial
 from typing import Any, NamedTuple
 
@@ -66,15 +65,17 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from cst_bayes.abstraction import SegmentationData
 from cst_bayes.errors import ConfigError, DemonstrationError
-from cst_bayes.inference.resampling import RESAMPLERS
+from cst_bayes.inference.data import SegmentationData, as_key
+from cst_bayes.inference.pytree import broadcast, select
+from cst_bayes.inference.resampling import load_resampler
 from cst_bayes.inference.result import MapSegmentation, backtrack
 from cst_bayes.inference.score import log_survival
+from cst_bayes.precision import float64
 
 __all__ = [
-    "OnlineParams", "Particles", "FilterState", "OnlineState", "init", "step", "finalize",
-    "segment", "segment_many", "prepare_many",
+    "OnlineParams", "Particles", "MapMapFilterState", "OnlineState", "init", "step", "finalize",
+    "online_map_segmentation", "online_map_segmentation_batch",
 ]
 
 
@@ -85,23 +86,14 @@ class OnlineParams(NamedTuple):
         p: the geometric segment-length parameter ``1/k``.
         max_particles: ``N``, the live count that triggers resampling.
         resample_to: ``M < N``, the most particles a resampling keeps.
-        resampler: a key of :data:`cst_bayes.inference.resampling.RESAMPLERS`.
+        resampler: the name of an entry of the ``cst_bayes.resamplers`` group
+            (:func:`~cst_bayes.inference.resampling.load_resampler`).
     """
 
     p: float
     max_particles: int = 120
     resample_to: int = 60
     resampler: str = "stratified_optimal"
-
-    @classmethod
-    def from_config(cls, cfg) -> OnlineParams:
-        """From a :class:`~cst_bayes.CSTConfig` (``p``, ``max_particles``, ``resample_to``)."""
-        return cls(
-            p=float(cfg.p),
-            max_particles=int(cfg.max_particles),
-            resample_to=int(cfg.resample_to),
-            resampler=str(cfg.resampler),
-        ).checked()
 
     def checked(self) -> OnlineParams:
         """Validate and return ``self``; raises :class:`~cst_bayes.errors.ConfigError`."""
@@ -113,10 +105,7 @@ class OnlineParams(NamedTuple):
                 f"need integers 1 <= resample_to < max_particles, got resample_to={M!r}, "
                 f"max_particles={N!r}"
             )
-        if self.resampler not in RESAMPLERS:
-            raise ConfigError(
-                f"unknown resampler {self.resampler!r}; valid: {sorted(RESAMPLERS)}"
-            )
+        load_resampler(self.resampler)
         return self
 
 
@@ -138,7 +127,7 @@ class Particles(NamedTuple):
     stats: Any
 
 
-class FilterState(NamedTuple):
+class MapFilterState(NamedTuple):
     """The array state of the filter (a pytree of fixed shapes).
 
     Attributes:
@@ -160,33 +149,20 @@ class OnlineState(NamedTuple):
     """Streaming state: the filter plus the changepoint table, one block per chunk.
 
     Attributes:
-        filter: the :class:`FilterState`.
+        filter: the :class:`MapFilterState`.
         best_pos: tuple of ``(chunk,)`` int32 blocks; the start of the MAP segment ending at
             each step (``-1`` on padding steps).
         best_model: tuple of ``(chunk,)`` int32 blocks; its abstraction.
     """
 
-    filter: FilterState
+    filter: MapFilterState
     best_pos: tuple[jnp.ndarray, ...] = ()
     best_model: tuple[jnp.ndarray, ...] = ()
 
 
-def _as_key(key) -> jax.Array:
-    if isinstance(key, int | np.integer):
-        return jax.random.key(int(key))
-    return key
-
-
-def _select(mask: jnp.ndarray, new: Any, old: Any) -> Any:
-    def pick(a, b):
-        return jnp.where(mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim)), a, b)
-
-    return jax.tree.map(pick, new, old)
-
-
-def _init_filter(model, params: OnlineParams, m: int, Q: int, key) -> FilterState:
+def _init_filter(model, params: OnlineParams, m: int, Q: int, key) -> MapFilterState:
     S = params.max_particles + Q
-    stats = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,) + x.shape), model.init(m))
+    stats = broadcast(model.init(m), (S,))
     particles = Particles(
         pos=jnp.zeros(S, jnp.int32),
         model=jnp.zeros(S, jnp.int32),
@@ -195,10 +171,10 @@ def _init_filter(model, params: OnlineParams, m: int, Q: int, key) -> FilterStat
         stats=stats,
     )
     zero = jnp.zeros((), jnp.float64)
-    return FilterState(particles, jnp.zeros((), jnp.int32), zero, zero, key)
+    return MapFilterState(particles, jnp.zeros((), jnp.int32), zero, zero, key)
 
 
-def _filter_step(model, params: OnlineParams, state: FilterState, x):
+def _filter_step(model, params: OnlineParams, state: MapFilterState, x):
     """One step of the filter, skipped (state unchanged, table row -1) where not valid."""
     valid_t = x[4]
 
@@ -208,7 +184,7 @@ def _filter_step(model, params: OnlineParams, state: FilterState, x):
     return jax.lax.cond(valid_t, partial(_valid_step, model, params, x), skip, state)
 
 
-def _valid_step(model, params: OnlineParams, x, state: FilterState):
+def _valid_step(model, params: OnlineParams, x, state: MapFilterState):
     """One step of Figure 4 for every slot at once; returns the state and the table row."""
     phi_t, r_t, allowed_t, forced_t, _, bias_t = x
     Q, m = phi_t.shape
@@ -232,8 +208,7 @@ def _valid_step(model, params: OnlineParams, x, state: FilterState):
     mdl = jnp.where(is_new, jnp.minimum(new_model, Q - 1), parts.model)
     prev_map = jnp.where(is_new, new_prev, parts.prev_map)
     alive = alive | is_new
-    fresh = jax.tree.map(lambda x: jnp.broadcast_to(x, (S,) + x.shape), model.init(m))
-    stats = _select(is_new, fresh, parts.stats)
+    stats = select(is_new, broadcast(model.init(m), (S,)), parts.stats)
 
     # add the observation and score every particle (Eq. 10)
     stats = jax.vmap(model.update, in_axes=(0, 0, None))(stats, phi_t[mdl], r_t)
@@ -249,7 +224,7 @@ def _valid_step(model, params: OnlineParams, x, state: FilterState):
     row = (pos[best], mdl[best])
 
     # filter down to M when N are alive; survivors keep their exact scores
-    resampler = RESAMPLERS[params.resampler]
+    resampler = load_resampler(params.resampler)
 
     def resample(args):
         alive, key = args
@@ -260,19 +235,19 @@ def _valid_step(model, params: OnlineParams, x, state: FilterState):
         jnp.sum(alive) >= params.max_particles, resample, lambda a: a, (alive, state.key)
     )
 
-    new = FilterState(
+    new = MapFilterState(
         Particles(pos, mdl, prev_map, alive, stats), t + 1, map_next, log_map, key
     )
     return new, tuple(r.astype(jnp.int32) for r in row)
 
 
-def _scan_filter(model, params: OnlineParams, state: FilterState, data: SegmentationData):
+def _scan_filter(model, params: OnlineParams, state: MapFilterState, data: SegmentationData):
     xs = (data.phi, data.reward, data.allowed, data.forced, data.valid, data.log_bias)
     return jax.lax.scan(partial(_filter_step, model, params), state, xs)
 
 
 @partial(jax.jit, static_argnums=(0, 1))
-def _advance(model, params: OnlineParams, state: FilterState, chunk: SegmentationData):
+def _advance(model, params: OnlineParams, state: MapFilterState, chunk: SegmentationData):
     return _scan_filter(model, params, state, chunk)
 
 
@@ -300,6 +275,7 @@ def _check_data(data: SegmentationData, batched: bool = False) -> None:
         raise DemonstrationError("the demonstration has no steps (T = 0)")
 
 
+@float64
 def init(model, m: int, Q: int, params: OnlineParams, key) -> OnlineState:
     """A fresh streaming state for ``Q`` abstractions with ``m`` features (zero-padded).
 
@@ -311,9 +287,10 @@ def init(model, m: int, Q: int, params: OnlineParams, key) -> OnlineState:
         key: a PRNG key (or an int seed).
     """
     params.checked()
-    return OnlineState(_init_filter(model, params, int(m), int(Q), _as_key(key)))
+    return OnlineState(_init_filter(model, params, int(m), int(Q), as_key(key)))
 
 
+@float64
 def step(model, params: OnlineParams, state: OnlineState, chunk: SegmentationData) -> OnlineState:
     """Feed a chunk of steps (a ``SegmentationData`` slice) through the filter.
 
@@ -326,6 +303,7 @@ def step(model, params: OnlineParams, state: OnlineState, chunk: SegmentationDat
     return OnlineState(filt, state.best_pos + (pos,), state.best_model + (mdl,))
 
 
+@float64
 def finalize(state: OnlineState) -> MapSegmentation:
     """The MAP segmentation of everything streamed so far (the state is not consumed)."""
     if not state.best_pos:
@@ -339,7 +317,9 @@ def finalize(state: OnlineState) -> MapSegmentation:
     return MapSegmentation(state.filter.log_map, starts, models, k, state.filter.t)
 
 
-def segment(model, data: SegmentationData, params: OnlineParams, key) -> MapSegmentation:
+@float64
+def online_map_segmentation(model, data: SegmentationData, params: OnlineParams, key
+                            ) -> MapSegmentation:
     """Batch online MAP segmentation of one demonstration (``lax.scan`` over all its steps).
 
     Args:
@@ -353,49 +333,11 @@ def segment(model, data: SegmentationData, params: OnlineParams, key) -> MapSegm
     """
     params.checked()
     _check_data(data)
-    return _segment_jit(model, params, data, _as_key(key))
+    return _segment_jit(model, params, data, as_key(key))
 
 
-def prepare_many(
-    datas: Sequence[SegmentationData], length: int | None = None
-) -> SegmentationData:
-    """Pad demonstrations to a common length and stack them (a leading batch axis).
-
-    Padding steps have ``valid = False`` (the filter skips them), zero features and rewards,
-    every abstraction allowed, no forced changepoint and no bias.
-
-    Args:
-        datas: the demonstrations; they must share ``Q`` and ``m``.
-        length: the common length (default: the longest); a fixed value such as a power of
-            two avoids recompiling for every new maximum.
-    """
-    if not datas:
-        raise DemonstrationError("prepare_many: no demonstrations given")
-    shapes = {tuple(d.phi.shape[1:]) for d in datas}
-    if len(shapes) != 1:
-        raise DemonstrationError(
-            f"prepare_many: demonstrations disagree on (Q, m) of phi: {sorted(shapes)}; "
-            "build them all with the same AbstractionLibrary"
-        )
-    T = max(int(d.phi.shape[0]) for d in datas)
-    length = T if length is None else int(length)
-    if length < T:
-        raise DemonstrationError(f"prepare_many: length={length} is shorter than the longest "
-                                 f"demonstration ({T} steps)")
-
-    def pad(x, value):
-        x = np.asarray(x)
-        width = [(0, length - x.shape[0])] + [(0, 0)] * (x.ndim - 1)
-        return np.pad(x, width, constant_values=value)
-
-    fields = {"phi": 0.0, "reward": 0.0, "allowed": True, "forced": False, "valid": False,
-              "log_bias": 0.0}
-    out = {f: jnp.asarray(np.stack([pad(getattr(d, f), v) for d in datas]))
-           for f, v in fields.items()}
-    return SegmentationData(**out)
-
-
-def segment_many(
+@float64
+def online_map_segmentation_batch(
     model, datas: SegmentationData, params: OnlineParams, keys
 ) -> MapSegmentation:
     """Segment a batch of padded demonstrations in one ``vmap``-ped, jitted call.
@@ -407,7 +349,7 @@ def segment_many(
     Args:
         model: the segment model.
         datas: a ``SegmentationData`` with a leading batch axis ``B`` (see
-            :func:`prepare_many`).
+            :func:`~cst_bayes.inference.data.stack_padded`).
         params: the :class:`OnlineParams`.
         keys: ``B`` PRNG keys (e.g. ``jax.random.split(key, B)``), or an int seed.
 
@@ -421,7 +363,8 @@ def segment_many(
     if isinstance(keys, int | np.integer):
         keys = jax.random.split(jax.random.key(int(keys)), B)
     if keys.shape[0] != B:
-        raise DemonstrationError(f"segment_many: got {keys.shape[0]} keys for {B} demonstrations")
+        raise DemonstrationError(f"online_map_segmentation_batch: got {keys.shape[0]} keys for "
+                                 f"{B} demonstrations; pass one key per demonstration")
     devices = jax.local_devices()
     run = _many_jit(model, params)
     if len(devices) == 1:

@@ -32,7 +32,10 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-__all__ = ["RESAMPLERS", "Resampler", "sor_threshold", "stratified_optimal", "systematic"]
+from cst_bayes import plugins
+from cst_bayes.errors import PluginError
+
+__all__ = ["Resampler", "load_resampler", "sor_threshold", "stratified_optimal", "systematic"]
 
 Resampler = Callable[[jax.Array, jnp.ndarray, jnp.ndarray, int], jnp.ndarray]
 
@@ -155,7 +158,16 @@ def systematic(
     return jnp.where(jnp.sum(alive) <= M, alive, keep)
 
 
-RESAMPLERS: dict[str, Resampler] = {
-    "stratified_optimal": stratified_optimal,
-    "systematic": systematic,
-}
+def load_resampler(name: str) -> Resampler:
+    """The resampler registered as ``name`` in the ``cst_bayes.resamplers`` entry-point group.
+
+    The built-ins are ``stratified_optimal`` and ``systematic``; a third-party package adds one
+    with the signature above under the same group.
+
+    Raises:
+        PluginError: an unknown name (the message lists the installed ones).
+
+    >>> load_resampler("systematic") is systematic
+    True
+    """
+    return plugins.load(plugins.RESAMPLERS, name, error=PluginError)

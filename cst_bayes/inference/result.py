@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cst_bayes.errors import SegmentationError
+
 __all__ = ["MapSegmentation", "backtrack", "decode", "unstack"]
 
 
@@ -108,12 +110,13 @@ def decode(result: MapSegmentation, num_steps: int | None = None) -> list[tuple[
     """
     if num_steps is None:
         if result.num_steps is None:
-            raise ValueError("decode: the result does not record num_steps; pass num_steps=T")
+            raise SegmentationError("decode: the result does not record num_steps; pass "
+                                    "num_steps=T")
         num_steps = int(result.num_steps)
     starts = np.asarray(result.starts)
     if starts.ndim != 1:
-        raise ValueError(f"decode takes one result, got starts of shape {starts.shape}; "
-                         "use unstack() on a batch")
+        raise SegmentationError(f"decode takes one result, got starts of shape "
+                                f"{starts.shape}; use unstack() on a batch")
     k = int(result.num_segments)
     starts = [int(s) for s in starts[:k]]
     models = [int(q) for q in np.asarray(result.models)[:k]]

@@ -26,9 +26,11 @@ from collections.abc import Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from cst_bayes.abstraction import SegmentationData
+from cst_bayes.errors import SegmentationError
+from cst_bayes.inference.data import SegmentationData
+from cst_bayes.precision import float64
 
-__all__ = ["log_g", "log_survival", "segmentation_log_map"]
+__all__ = ["log_g", "log_survival", "next_changepoint_bias", "segmentation_log_map"]
 
 
 def log_g(n, p: float):
@@ -41,6 +43,13 @@ def log_survival(n, p: float):
     return (n - 1) * jnp.log1p(-p) if p < 1 else jnp.where(n == 1, 0.0, -jnp.inf)
 
 
+def next_changepoint_bias(log_bias: jnp.ndarray) -> jnp.ndarray:
+    """``out[t] = log_bias[t + 1]``: the bias of a changepoint right after step ``t`` (0 after
+    the last step, where no changepoint can follow)."""
+    return jnp.concatenate([log_bias[1:], jnp.zeros(1, log_bias.dtype)])
+
+
+@float64
 def segmentation_log_map(
     data: SegmentationData,
     model,
@@ -54,11 +63,23 @@ def segmentation_log_map(
     """
     T = int(np.sum(np.asarray(data.valid)))
     Q = data.phi.shape[1]
+    try:
+        segments = [(int(s), int(e), int(q)) for s, e, q in segments]
+    except (TypeError, ValueError) as exc:
+        raise SegmentationError(f"segments must be (start, end, q) triples of integers: {exc}"
+                                ) from exc
+    if not segments:
+        raise SegmentationError(f"segments is empty; give (start, end, q) triples tiling [0, {T})")
+    bad_q = [q for _, _, q in segments if not 0 <= q < Q]
+    if bad_q:
+        raise SegmentationError(f"abstraction index {bad_q[0]} out of range [0, {Q})")
     starts = [s for s, _, _ in segments]
     ends = [e for _, e, _ in segments]
     gaps = any(e != s for e, s in zip(ends[:-1], starts[1:], strict=True))
-    if starts[0] != 0 or ends[-1] != T or gaps:
-        raise ValueError(f"segments must tile [0, {T}); got {list(segments)}")
+    empty = any(e <= s for s, e, _ in segments)
+    if starts[0] != 0 or ends[-1] != T or gaps or empty:
+        raise SegmentationError(f"segments must tile [0, {T}) in order as (start, end, q) "
+                                f"with start < end and each end the next start; got {list(segments)}")
     allowed = np.asarray(data.allowed)
     forced = np.flatnonzero(np.asarray(data.forced)[:T])
     if not set(forced.tolist()) <= set(starts):

@@ -8,14 +8,14 @@ import pytest
 from cst_bayes.domains.red_room import EXPECTED_SKILLS, record_demonstrations
 from cst_bayes.domains.red_room.config import red_room_config
 from cst_bayes.domains.red_room.experiment import PAPER_TABLE2, run
-from cst_bayes.segmentation import segment_demo
+from cst_bayes.segmentation import segment
 
 
 @pytest.mark.slow
 def test_one_demonstration_segments_into_the_ten_skills_of_table2():
     frame = record_demonstrations(n=1, seed=3)[0]
     config = red_room_config(seed=0)
-    chain = segment_demo(config.demonstration(frame, name="demo"), config, method="online",
+    chain = segment(config.demonstration(frame, name="demo"), config, method="online",
                          with_merge=False)
     assert chain.abstractions == [a for _, a, _ in PAPER_TABLE2]
     # each skill boundary lies within 10 steps (1.25 s) of a controller-phase boundary

@@ -18,7 +18,7 @@ import pytest
 from cst_bayes.domains.red_room import record_demonstrations
 from cst_bayes.domains.red_room.config import red_room_config
 from cst_bayes.domains.red_room.experiment import MERGE_PRIOR, PAPER_TABLE2
-from cst_bayes.overlap import abstraction_states, bounding_box
+from cst_bayes.trees.overlap import abstraction_states, bounding_box
 from cst_bayes.segmentation import segment
 
 LETTERS = [letter for letter, _, _ in PAPER_TABLE2]
@@ -31,8 +31,8 @@ def _pairs(merge_prior):
     merge_library, merge_model = config.build_merge_library(), config.build_merge_model()
     demos = [config.demonstration(f, name=f"demo{k}")
              for k, f in enumerate(record_demonstrations(n=2, seed=0))]
-    chains = [segment(d, library, model, config, method="online", merge_library=merge_library,
-                      merge_model=merge_model) for d in demos]
+    chains = [segment(d, config, method="online", with_merge=True, library=library, model=model)
+              for d in demos]
     assert [c.abstractions for c in chains] == [[a for _, a, _ in PAPER_TABLE2]] * 2
     rows = []
     for (i, a), (j, b) in itertools.product(*(enumerate(c.segments) for c in chains)):

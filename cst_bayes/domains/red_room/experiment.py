@@ -46,7 +46,7 @@ PAPER_TABLE2 = (
 
 
 def _write(path: Path, data: str | bytes) -> None:
-    from cst_bayes.cli import atomic_write
+    from cst_bayes.output import atomic_write
 
     atomic_write(path, data)
 

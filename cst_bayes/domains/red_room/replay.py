@@ -3,7 +3,7 @@ skills from perturbed start states).
 
 Two kinds of skill policy are replayed:
 
-* ``ridge``: the tree's own skills (:class:`~cst_bayes.skill.Skill`): ridge regression from a
+* ``ridge``: the tree's own skills (:class:`~cst_bayes.trees.skill.Skill`): ridge regression from a
   5th-order Fourier basis of the skill's abstraction state to the demonstrated actions
   (Section 6.1); a replay ends when the skill's value function (the least-squares fit of the
   return, i.e. minus the steps to go) says its goal is reached (value >= -1), or when the task

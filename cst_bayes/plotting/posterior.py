@@ -1,4 +1,4 @@
-"""Figures of the exact segmentation posterior (called by :class:`SegmentationPosterior`)."""
+"""Figures of the exact segmentation posterior (free functions over ``SegmentationPosterior``)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from cst_bayes.posterior import SegmentationPosterior
+    from cst_bayes.segmentation.posterior import SegmentationPosterior
 
 __all__ = ["plot_posterior", "plot_num_segments"]
 

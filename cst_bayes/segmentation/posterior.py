@@ -4,13 +4,13 @@
 (same model, hyperparameters and conventions as the detectors; see that module for the
 equations): the log evidence, ``P(changepoint at t | data)``, the law of the number of segments,
 ``P(abstraction of the segment covering t | data)``, exact samples and the MAP segmentation, with
-``to_dataframe()`` and ``plot()``. :func:`online_filter` streams the filtering distribution of
+``to_dataframe()``; its figure is :func:`cst_bayes.plotting.plot_posterior`. :func:`online_filter` streams the filtering distribution of
 the last changepoint (exactly, or with a particle filter).
 
 Example: a mean jump at step 5 of a ten-step signal (``gamma = 0`` regresses the signal itself).
 
 >>> import jax, jax.numpy as jnp
->>> from cst_bayes.abstraction import SegmentationData
+>>> from cst_bayes.inference.data import SegmentationData
 >>> from models.bayes_linear import BayesLinear
 >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
 >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
@@ -36,11 +36,13 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from cst_bayes.abstraction import SegmentationData
-from cst_bayes.chain import SkillChain
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference import posterior as _post
+from cst_bayes.inference.data import SegmentationData, as_key
 from cst_bayes.inference.result import decode
+from cst_bayes.inference.score import segmentation_log_map
+from cst_bayes.precision import float64
+from cst_bayes.segmentation.chain import SkillChain
 
 __all__ = ["SegmentationPosterior", "online_filter", "check_inputs"]
 
@@ -100,6 +102,7 @@ class SegmentationPosterior:
     p: float = dataclasses.field(repr=False)
 
     @classmethod
+    @float64
     def compute(
         cls, data: SegmentationData, model, p: float, names: Sequence[str] | None = None,
         count_window: int | None = None, block_size: int | None = None,
@@ -127,7 +130,7 @@ class SegmentationPosterior:
                 "no segmentation is feasible under the motor rule (every path scores -inf): "
                 "check the abstractions' motor modes against the demonstration's"
             )
-        mapseg = jax.tree.map(np.asarray, _post.map_segmentation(arrays.forward))
+        mapseg = jax.tree.map(np.asarray, _post.viterbi_from_forward(arrays.forward))
         segs = [(s, e, names[q]) for s, e, q in decode(mapseg)]
         ks = int(arrays.count_offset) + np.arange(arrays.count_prob.shape[0])
         counts = pd.Series(arrays.count_prob, index=pd.Index(ks, name="num_segments"),
@@ -150,6 +153,7 @@ class SegmentationPosterior:
         )
 
     @classmethod
+    @float64
     def from_config(cls, config, demo, **kw) -> SegmentationPosterior:
         """The posterior of ``demo`` under a :class:`~cst_bayes.CSTConfig`'s model and library."""
         library = config.build_library()
@@ -168,10 +172,9 @@ class SegmentationPosterior:
                                       [q for _, _, q in self.map_segments], self.num_steps,
                                       log_map=self.map_log, method="posterior-map")
 
+    @float64
     def log_posterior(self, segments: Sequence[tuple[int, int, Any]]) -> float:
         """``log P(segmentation, labels | data)`` for ``[(start, end, q or name), ...]``."""
-        from cst_bayes.inference.score import segmentation_log_map
-
         segs = [(int(s), int(e), self._index(q)) for s, e, q in segments]
         return float(segmentation_log_map(self.data, self.model, self.p, segs)) - self.log_evidence
 
@@ -182,14 +185,16 @@ class SegmentationPosterior:
             return self.abstractions.index(q)
         return int(q)
 
+    @float64
     def sample(self, key: jax.Array, num_samples: int) -> _post.SegmentationSamples:
         """Exact posterior draws (explicit PRNG key): see
-        :class:`~cst_bayes.inference.posterior.SegmentationSamples`."""
+        :class:`~cst_bayes.inference.posterior.sampling.SegmentationSamples`."""
         if not (isinstance(num_samples, int | np.integer) and num_samples >= 1):
             raise ConfigError(f"num_samples must be a positive integer, got {num_samples!r}")
         return _post.sample_segmentations(key, self.data, self.model, self.p,
                                           jnp.asarray(self.arrays.log_backward), int(num_samples))
 
+    @float64
     def filtering(self) -> pd.DataFrame:
         """The exact online filtering summaries of every step (from the forward pass)."""
         fw = self.arrays.forward
@@ -216,26 +221,12 @@ class SegmentationPosterior:
         out["map_changepoint"] = np.isin(out["step"], [s for s, _, _ in self.map_segments])
         return out
 
-    def plot(self, signal: np.ndarray | None = None, axes=None, title: str | None = None):
-        """Data, changepoint probability and stacked abstraction probabilities (3 panels).
-
-        Args:
-            signal: what to draw in the top panel (default: the rewards / signal).
-            axes: three matplotlib axes, or None for a new figure.
-            title: the figure title.
-
-        Returns:
-            The matplotlib figure.
-        """
-        from cst_bayes.plotting_posterior import plot_posterior
-
-        return plot_posterior(self, signal=signal, axes=axes, title=title)
-
     def __repr__(self) -> str:
         return (f"SegmentationPosterior(T={self.num_steps}, log_evidence={self.log_evidence:.3f}, "
                 f"E[K]={self.num_segments_mean:.2f}, map={len(self.map_segments)} segments)")
 
 
+@float64
 def online_filter(
     data: SegmentationData, model, p: float, key: jax.Array | int = 0,
     max_particles: int | None = None, resample_to: int | None = None,
@@ -266,7 +257,7 @@ def online_filter(
                 f"need integers 1 <= resample_to < max_particles, got resample_to="
                 f"{resample_to!r}, max_particles={max_particles!r}"
             )
-    key = jax.random.key(key) if isinstance(key, int) else key
+    key = as_key(key)
     out = _post.filter_scan(data, model, float(p), key, max_particles, resample_to)
     Q = data.phi.shape[1]
     names = tuple(names) if names is not None else tuple(f"q{i}" for i in range(Q))

@@ -22,14 +22,11 @@ after everything has been computed.
 from __future__ import annotations
 
 import argparse
-import io
 from pathlib import Path
 
 from cst_bayes.errors import ConfigError, DemonstrationError
 
 __all__ = ["register"]
-
-_PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def _actions(text: str | None) -> tuple[str, ...] | None:
@@ -42,13 +39,13 @@ def _actions(text: str | None) -> tuple[str, ...] | None:
 
 
 def _tree(args: argparse.Namespace) -> int:
-    from cst_bayes.cli import atomic_write, check_output_path
-    from cst_bayes.config import CSTConfig, MergeConfig
-    from cst_bayes.overlap import get_overlap_test
-    from cst_bayes.tree import build_tree
+    from cst_bayes.config import CSTConfig
+    from cst_bayes.output import PLOT_SUFFIXES, check_output_path, figure_bytes, write_all
+    from cst_bayes.trees.build import build_tree
+    from cst_bayes.trees.overlap import overlap_test
 
     out = check_output_path(args.out, (".json",))
-    plot = check_output_path(args.plot, _PLOT_SUFFIXES) if args.plot else None
+    plot = check_output_path(args.plot, PLOT_SUFFIXES) if args.plot else None
     actions = _actions(args.actions)
     config = CSTConfig.from_toml(args.config)
     if args.seed is not None:
@@ -56,7 +53,7 @@ def _tree(args: argparse.Namespace) -> int:
     actions = actions or config.action_columns or None
     library = config.build_library()
     config.build_merge_model()  # a bad [merge] table fails before any segmentation
-    get_overlap_test((config.merge or MergeConfig()).overlap)
+    overlap_test(config.merge_settings.overlap)
     demos = []
     for path in args.demos:
         demo = config.load_demonstration(path)
@@ -81,20 +78,15 @@ def _tree(args: argparse.Namespace) -> int:
     forest = build_tree(demos, library, config, method=args.method, actions=actions,
                         progress=report)
 
-    outputs: list[tuple[Path, bytes]] = [(out, forest.to_json().encode())]
+    outputs: list[tuple[Path, str | bytes]] = [(out, forest.to_json())]
     if plot is not None:
         import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from cst_bayes.plotting import plot_forest
 
-        fig = forest.plot()
-        buf = io.BytesIO()
-        fig.savefig(buf, format=plot.suffix.lstrip(".").lower(), dpi=110)
-        plt.close(fig)
-        outputs.append((plot, buf.getvalue()))
-    for path, payload in outputs:
-        atomic_write(path, payload)
+        matplotlib.use("Agg")  # a file, never a window
+        outputs.append((plot, figure_bytes(plot_forest(forest), plot, dpi=110)))
+    write_all(outputs)  # computed first, written last: all or nothing
 
     if not args.quiet:
         fmt = {"float_format": lambda x: f"{x:.3f}", "index": False}
@@ -116,7 +108,7 @@ def _tree(args: argparse.Namespace) -> int:
 
 
 def register(subparsers) -> None:
-    """Add the ``tree`` subcommand (found by :mod:`cst_bayes.cli` via ``EXTENSIONS``)."""
+    """Add the ``tree`` subcommand (the ``cst_bayes.commands`` entry ``tree``)."""
     p = subparsers.add_parser(
         "tree", help="segment demonstrations and merge them into skill trees",
         description="Segment each demonstration into a skill chain and merge the chains into "

@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from sklearn.linear_model import LogisticRegression, RidgeCV
-from sklearn.model_selection import KFold
 
 from cst_bayes.errors import CSTError
+from cst_bayes.precision import float64
+
+if TYPE_CHECKING:  # scikit-learn costs ~1 s to import: only when a skill is fitted
+    from sklearn.linear_model import LogisticRegression, RidgeCV
 
 __all__ = ["Skill", "POLICY_ALPHAS", "policy_basis", "fit_initiation", "fit_policy",
            "value_weights"]
@@ -47,6 +49,7 @@ def policy_basis(abstraction, order: int = 5):
     return abstraction
 
 
+@float64
 def _features(abstraction, states: np.ndarray) -> np.ndarray:
     states = np.asarray(states, dtype=float)
     if states.ndim != 2 or states.shape[1] != len(abstraction.columns):
@@ -79,6 +82,8 @@ def fit_initiation(features_in: np.ndarray, features_out: np.ndarray, C: float =
         raise CSTError("an initiation set needs at least one state inside the skill")
     if len(features_out) == 0:
         return None
+    from sklearn.linear_model import LogisticRegression
+
     X = np.concatenate([features_in, features_out])
     y = np.r_[np.ones(len(features_in), int), np.zeros(len(features_out), int)]
     return LogisticRegression(C=C, class_weight="balanced", max_iter=max_iter).fit(X, y)
@@ -94,10 +99,14 @@ def fit_policy(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed:
     n = len(features)
     if n < 3:
         return None
+    from sklearn.linear_model import RidgeCV
+    from sklearn.model_selection import KFold
+
     cv = KFold(n_splits=min(int(folds), n), shuffle=True, random_state=seed)
     return RidgeCV(alphas=tuple(alphas), cv=cv).fit(features, actions)
 
 
+@float64
 def value_weights(model, merge_stats) -> np.ndarray | None:
     """Least-squares value weights from the merge statistics, if the model provides them."""
     fn = getattr(model, "value_weights", None)

@@ -1,13 +1,10 @@
-"""``./run demo``: the Red Room experiment (default) or the paper's Figure 5, segmented.
-
-``python -m cst_bayes.demo`` runs :func:`cst_bayes.domains.red_room.experiment.run` into
-``out/``; ``--example figure5`` runs the small synthetic example below instead.
+"""The paper's Figure 5 as a runnable example: a point robot, door, key and lock, segmented.
 
 A point robot goes through a door, to a key, then to a lock
-(:func:`cst_bayes.synthetic.point_robot`); three abstractions read its distance and bearing
-to each object. CST segments the return into a chain of skills, one per object. This script
-runs the online detector (Figure 4, the paper's method) and the exact offline Viterbi, and
-writes into ``--out`` (default ``out/``):
+(:func:`cst_bayes.domains.synthetic.point_robot`); three abstractions read its distance and
+bearing to each object. CST segments the return into a chain of skills, one per object.
+:func:`run` runs the online detector (Figure 4, the paper's method) and the exact offline
+Viterbi, and writes into ``out``:
 
 * ``chain.json``: the online chain (``SkillChain.to_json``);
 * ``chain_exact.json``: the exact chain;
@@ -17,21 +14,17 @@ writes into ``--out`` (default ``out/``):
 * ``demo.csv`` and ``config.toml``: the inputs, so that
   ``cst-bayes segment out/demo.csv --config out/config.toml`` reproduces ``chain.json``.
 
-Usage: ``python -m cst_bayes.demo [--example red-room|figure5] [--out DIR] [--seed S] [--quiet]``.
+``python -m cst_bayes.cli.demo --example figure5`` runs it.
 """
 
 from __future__ import annotations
 
-import argparse
-import io
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cst_bayes.chain import SkillChain
-from cst_bayes.cli import atomic_write, run_guarded
+from cst_bayes.segmentation.chain import SkillChain
 
-__all__ = ["compare_with_truth", "main", "report", "run"]
+__all__ = ["compare_with_truth", "report", "run"]
 
 
 def compare_with_truth(chain: SkillChain, truth: Sequence[tuple[int, int, str]]) -> list[dict]:
@@ -115,10 +108,11 @@ def run(out: Path, seed: int = 0, quiet: bool = False) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    from cst_bayes import synthetic
-    from cst_bayes.segmentation import segment_demo
+    from cst_bayes.domains import synthetic
+    from cst_bayes.output import figure_bytes, write_all
+    from cst_bayes.plotting import plot_chain
+    from cst_bayes.segmentation.pipeline import segment
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -126,24 +120,19 @@ def run(out: Path, seed: int = 0, quiet: bool = False) -> dict:
     config = synthetic.example_config().replace(seed=seed)
     demo = config.demonstration(frame, "demo")
     library = config.build_library()
-    chain = segment_demo(demo, config, method="online")
-    exact_chain = segment_demo(demo, config, method="exact")
-
-    fig = chain.plot(demo, library)
-    png = io.BytesIO()
-    fig.savefig(png, format="png", dpi=120)
-    plt.close(fig)
+    chain = segment(demo, config, method="online", library=library)
+    exact_chain = segment(demo, config, method="exact", library=library)
+    png = figure_bytes(plot_chain(chain, demo, library), "chain.png", dpi=120)
     text = report(chain, exact_chain, truth, config, seed)
     files = {
         "demo.csv": frame.to_csv(index=False),
         "config.toml": config.to_toml(),
         "chain.json": chain.to_json(),
         "chain_exact.json": exact_chain.to_json(),
-        "chain.png": png.getvalue(),
+        "chain.png": png,
         "report.md": text,
     }
-    for name, payload in files.items():
-        atomic_write(out / name, payload)
+    write_all((out / name, payload) for name, payload in files.items())
     if not quiet:
         print(f"CST demo (Figure 5, seed {seed}): {len(frame)} steps -> {len(chain)} skills")
         for s in chain:
@@ -153,38 +142,3 @@ def run(out: Path, seed: int = 0, quiet: bool = False) -> dict:
         print(f"  log MAP online {chain.log_map:.4f}, exact {exact_chain.log_map:.4f}")
         print(f"wrote {', '.join(str(out / n) for n in files)}")
     return {"chain": chain, "exact": exact_chain, "truth": truth, "files": list(files)}
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m cst_bayes.demo",
-                                     description="Run the Red Room experiment (default) or "
-                                                 "segment the Figure-5 example.")
-    parser.add_argument("--example", choices=("red-room", "figure5"), default="red-room")
-    parser.add_argument("--out", default="out", help="output directory (default: out/)")
-    parser.add_argument("--seed", type=int, default=0, help="the demonstration's seed")
-    parser.add_argument("--quiet", action="store_true", help="print nothing")
-    args = parser.parse_args(argv)
-    if args.example == "red-room":
-        return run_guarded(lambda a: _red_room(Path(a.out), a.seed, a.quiet), args,
-                           prog="cst_bayes.demo")
-    return run_guarded(lambda a: run(Path(a.out), a.seed, a.quiet) and 0, args,
-                       prog="cst_bayes.demo")
-
-
-def _red_room(out: Path, seed: int, quiet: bool) -> int:
-    import time
-
-    from cst_bayes.domains.red_room.experiment import run as run_red_room
-
-    t0 = time.perf_counter()
-    say = None if quiet else (lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}",
-                                                flush=True))
-    summary = run_red_room(out, n_demos=5, seed=seed, render=True, progress=say)
-    if not quiet:
-        print(f"wrote {out}/summary.json, table2.md, tree.json, demo*.csv, config.toml and "
-              f"figures ({', '.join(summary['figures'])})")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,4 +1,7 @@
-"""Result types of segmentation: ``Segment`` and ``SkillChain``."""
+"""Result types of segmentation: ``Segment`` and ``SkillChain`` (data, JSON, DataFrame).
+
+Figures of a chain are :func:`cst_bayes.plotting.plot_chain`.
+"""
 
 from __future__ import annotations
 
@@ -10,17 +13,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["Segment", "SkillChain"]
+__all__ = ["Segment", "SkillChain", "stats_to_json", "stats_from_json"]
 
 
-def _stats_to_json(stats: Any) -> dict[str, Any] | None:
+def stats_to_json(stats: Any) -> dict[str, Any] | None:
+    """A NamedTuple of arrays as ``{"type", "fields"}`` with nested lists (None stays None)."""
     if stats is None:
         return None
     return {"type": type(stats).__name__,
             "fields": {k: np.asarray(v).tolist() for k, v in stats._asdict().items()}}
 
 
-def _stats_from_json(obj: dict[str, Any] | None, model=None) -> Any:
+def stats_from_json(obj: dict[str, Any] | None, model=None) -> Any:
     """Rebuild statistics; with ``model`` as its own NamedTuple type, else a plain dict."""
     if obj is None:
         return None
@@ -66,16 +70,16 @@ class Segment:
         if self.demo is not None:
             out["demo"] = self.demo
         if with_stats:
-            out["stats"] = _stats_to_json(self.stats)
-            out["merge_stats"] = _stats_to_json(self.merge_stats)
+            out["stats"] = stats_to_json(self.stats)
+            out["merge_stats"] = stats_to_json(self.merge_stats)
         return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], model=None, merge_model=None) -> Segment:
         return cls(start=int(d["start"]), end=int(d["end"]), abstraction=d["abstraction"],
                    log_evidence=float(d["log_evidence"]),
-                   stats=_stats_from_json(d.get("stats"), model),
-                   merge_stats=_stats_from_json(d.get("merge_stats"), merge_model),
+                   stats=stats_from_json(d.get("stats"), model),
+                   merge_stats=stats_from_json(d.get("merge_stats"), merge_model),
                    demo=d.get("demo"))
 
 
@@ -138,12 +142,6 @@ class SkillChain:
         return cls(segments=tuple(Segment.from_dict(s, model, merge_model) for s in d["segments"]),
                    log_map=float(d["log_map"]), method=d["method"], config=d.get("config"),
                    demo=d.get("demo"))
-
-    def plot(self, demo, library=None, ax=None):
-        """Return curve, features, changepoints and skills (the paper's Figures 5 and 15)."""
-        from cst_bayes.plotting import plot_chain
-
-        return plot_chain(self, demo, library, ax=ax)
 
     @classmethod
     def from_labels(cls, starts: Sequence[int], labels: Sequence[str], T: int, **kw) -> SkillChain:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from cst_bayes.chain import Segment, SkillChain
+from cst_bayes.segmentation.chain import Segment, SkillChain
 from cst_bayes.errors import ConfigError
 
 __all__ = ["ExcisedWait", "state_movement", "is_wait", "excise_waits"]

@@ -1,4 +1,4 @@
-"""Skill-tree figures (the paper's Figures 9 and 10); :meth:`SkillForest.plot` calls them.
+"""Skill-tree figures (the paper's Figures 9 and 10), free functions over a ``SkillForest``.
 
 * :func:`plot_forest`: two panels. Left, the forest's trees (Figure 10): every skill drawn at its
   place in its tree (roots at the top, the skills leading into a skill below it, an edge from
@@ -24,7 +24,7 @@ from cst_bayes.errors import CSTError, DemonstrationError
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from cst_bayes.tree import SkillForest
+    from cst_bayes.trees.forest import SkillForest
 
 __all__ = ["skill_colors", "tree_layout", "plot_forest"]
 
@@ -108,7 +108,7 @@ def plot_forest(forest: SkillForest, columns: Sequence[str] | None = None,
     """Draw the forest (Figure 10) and the demonstrations coloured by skill (Figure 9).
 
     Args:
-        forest: a :class:`~cst_bayes.tree.SkillForest` with its demonstrations attached.
+        forest: a :class:`~cst_bayes.trees.forest.SkillForest` with its demonstrations attached.
         columns: the two state columns to draw in (see the module docstring).
         figsize: the figure size (default from the forest's size).
         title: an optional figure title.

@@ -1,10 +1,10 @@
-"""Figures, one function per figure; the result types call them (``SkillChain.plot``).
+"""Figures of a skill chain over its demonstration.
 
 * :func:`plot_chain`: a segmented demonstration (the paper's Figures 5 and 15): the sample
   return, the abstractions' state variables, changepoints as dashed lines and each segment
   coloured by its abstraction.
 
-Inference modules never plot; this module only reads results and demonstrations.
+Plots are free functions over the result types; no result type imports this module.
 """
 
 from __future__ import annotations
@@ -14,15 +14,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cst_bayes.config import CSTConfig
 from cst_bayes.errors import DemonstrationError
+from cst_bayes.returns import truncated_returns
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from cst_bayes.abstraction import AbstractionLibrary
-    from cst_bayes.chain import SkillChain
     from cst_bayes.demonstration import Demonstration
+    from cst_bayes.segmentation.chain import SkillChain
 
 __all__ = ["abstraction_colors", "plot_chain"]
 
@@ -38,26 +40,8 @@ def abstraction_colors(names: Sequence[str]) -> dict[str, Any]:
     return {name: cmap(i % cmap.N) for i, name in enumerate(names)}
 
 
-def _config_of(chain: SkillChain):
-    if chain.config is None:
-        return None
-    from cst_bayes.config import CSTConfig
-
-    return CSTConfig.from_dict(chain.config)
-
-
-def _as_demo(demo, config) -> Demonstration:
-    from cst_bayes.demonstration import Demonstration
-
-    if isinstance(demo, Demonstration):
-        return demo
-    import pandas as pd
-
-    if isinstance(demo, pd.DataFrame):
-        if config is None:
-            return Demonstration(demo)
-        return config.demonstration(demo, "demonstration")
-    raise DemonstrationError(f"plot_chain: expected a Demonstration or DataFrame, got {type(demo)}")
+def _config_of(chain: SkillChain) -> CSTConfig | None:
+    return None if chain.config is None else CSTConfig.from_dict(chain.config)
 
 
 def _scaled(values: np.ndarray) -> np.ndarray:
@@ -111,10 +95,8 @@ def plot_chain(
     import matplotlib.pyplot as plt
     from matplotlib.patches import Patch
 
-    from cst_bayes.priors import truncated_returns
-
     config = _config_of(chain)
-    demo = _as_demo(demo, config)
+    demo = (config or CSTConfig()).demonstration(demo, "demonstration")
     T = demo.num_steps
     if chain.segments and chain.segments[-1].end != T:
         raise DemonstrationError(

@@ -1,0 +1,93 @@
+"""The ``cst-bayes`` command line: one module per subcommand, found through entry points.
+
+Usage::
+
+    cst-bayes segment DEMO.csv --config CFG.toml [--method online|exact] [--out OUT.json] ...
+    cst-bayes tree DEMO.csv [DEMO.csv ...] --config CFG.toml --out TREE.json ...
+    cst-bayes red-room [--seed S] [--demos N] [--out DIR] ...
+
+Every subcommand is an entry of the ``cst_bayes.commands`` entry-point group: a
+``register(subparsers)`` function that adds its parser and sets ``func`` (``handler(args) ->
+int | None``) as a default. The built-ins (:mod:`.segment`, :mod:`.tree`, :mod:`.red_room`)
+register exactly as a third-party package's command would. Registering must be cheap and quiet:
+heavy imports (the simulator, matplotlib) belong inside the handler. A banner a C extension
+prints on import is kept off stdout anyway, so JSON written there stays clean.
+
+Bad input exits with status 2 and one line on stderr (:mod:`.guard`); outputs are written
+atomically, all or nothing (:mod:`cst_bayes.output`). ``python -m cst_bayes.cli.demo`` is the
+``./run demo`` entry (:mod:`.demo`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from cst_bayes import plugins
+from cst_bayes.cli.guard import EXIT_BAD_INPUT, PROG, ArgumentParser, run_guarded
+from cst_bayes.errors import PluginError
+
+__all__ = ["PROG", "build_parser", "main"]
+
+
+@contextlib.contextmanager
+def _silenced_stdout_fd():
+    """Send file descriptor 1 to /dev/null: C extensions (pybullet) print banners on import,
+    which would corrupt JSON written to stdout."""
+    try:
+        sys.stdout.flush()
+        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    except (OSError, ValueError):
+        yield
+        return
+    os.dup2(devnull, 1)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            ctypes.CDLL(None).fflush(None)  # flush C stdio while it still points at /dev/null
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _registrars() -> list[Callable]:
+    """The ``register`` function of every installed command, in name order."""
+    out = []
+    with _silenced_stdout_fd():
+        for name in plugins.names(plugins.COMMANDS):
+            out.append(plugins.load(plugins.COMMANDS, name, error=PluginError))
+    return out
+
+
+def build_parser() -> ArgumentParser:
+    """The ``cst-bayes`` parser with every installed subcommand registered."""
+    parser = ArgumentParser(prog=PROG, description="Constructing Skill Trees (Konidaris et al. "
+                                                   "2012): segment demonstrations into skill "
+                                                   "chains and trees.")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND",
+                                       parser_class=ArgumentParser)
+    for register in _registrars():
+        register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``cst-bayes`` console script; returns the exit status."""
+    try:
+        parser = build_parser()
+    except PluginError as exc:  # a broken third-party command: say which, do not crash
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, or a usage error already reported on one line
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    return run_guarded(args.func, args)

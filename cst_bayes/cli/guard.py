@@ -1,0 +1,61 @@
+"""Running a subcommand: bad input becomes one line on stderr and exit status 2.
+
+Bad input (a missing or malformed file, an unknown key, abstraction or basis, a NaN in a used
+column) is a :class:`~cst_bayes.errors.CSTError` or an :class:`OSError`; :func:`run_guarded`
+turns it into ``cst-bayes: error: <one line>`` and status 2, never a traceback. Anything else is
+a bug and propagates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from collections.abc import Callable
+
+from cst_bayes.errors import CSTError
+
+__all__ = ["EXIT_BAD_INPUT", "PROG", "ArgumentParser", "one_line", "run_guarded"]
+
+PROG = "cst-bayes"
+EXIT_BAD_INPUT = 2
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr, exit status 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's signature
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (an OSError as ``filename: strerror``)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename is not None else ""
+        text = f"{where}: {exc.strerror}" if where else exc.strerror
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
+def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse.Namespace,
+                prog: str = PROG) -> int:
+    """Run a subcommand handler; bad input becomes one line on stderr and status 2.
+
+    Catches :class:`~cst_bayes.errors.CSTError` (bad config, demonstration, plugin) and
+    :class:`OSError` (missing or unwritable file). Anything else is a bug and propagates.
+    """
+    try:
+        code = func(args)
+    except BrokenPipeError:  # stdout closed early (``| head``): stop quietly
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
+    except (CSTError, OSError) as exc:
+        print(f"{prog}: error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    return 0 if code is None else int(code)
