@@ -20,10 +20,11 @@ import numpy as np
 import pytest
 from _oracles import raw_segment_evidence
 
-from cst_bayes import SegmentationData
+from cst_bayes import SegmentationData, synthetic
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference import online
 from cst_bayes.inference.evidence import evidence_matrix
+from cst_bayes.inference.exact import segment as exact_viterbi
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
 from models.bayes_linear import BayesLinear
@@ -119,12 +120,8 @@ def numpy_viterbi(data, model, p):
 
 
 def exact_segments(data, model, p):
-    """(log_map, segments) of the exact Viterbi (``cst_bayes.inference.exact`` if present)."""
-    try:
-        from cst_bayes.inference import exact
-    except ImportError:  # built in parallel; the NumPy Viterbi is an equal oracle
-        return numpy_viterbi(data, model, p)
-    res = exact.segment(model, data, p)
+    """(log_map, segments) of the exact Viterbi ``cst_bayes.inference.exact``."""
+    res = exact_viterbi(model, data, p)
     return float(res.log_map), decode(res)
 
 
@@ -168,7 +165,6 @@ def test_unpruned_equals_numpy_viterbi_T200(gamma):
 
 
 def test_unpruned_equals_exact_viterbi_T200_with_motor_rule():
-    pytest.importorskip("cst_bayes.inference.exact")
     T, Q = 200, 3
     data, _, _ = switching_data(T, Q, 3, seed=17, motor=True)
     data = data._replace(log_bias=jnp.asarray(np.random.default_rng(0).normal(0, 1, T)))
@@ -365,7 +361,6 @@ def _same_up_to(a, b, tol):
 
 @pytest.mark.slow
 def test_n120_matches_exact_on_point_robot_demonstrations():
-    synthetic = pytest.importorskip("cst_bayes.synthetic")
     cfg = synthetic.point_robot_config(objects=("door", "key", "lock"))
     model, library = cfg.build_model(), cfg.build_library()
     params = online.OnlineParams.from_config(cfg)
@@ -392,7 +387,6 @@ def test_n120_matches_exact_on_point_robot_demonstrations():
 
 @pytest.mark.slow
 def test_n120_matches_exact_on_piecewise_linear_signal():
-    synthetic = pytest.importorskip("cst_bayes.synthetic")
     cfg = synthetic.piecewise_linear_config()
     model, library = cfg.build_model(), cfg.build_library()
     params = online.OnlineParams.from_config(cfg)

@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _oracles import raw_segment_evidence
+from scipy import stats
 from scipy.special import logsumexp
 
 from cst_bayes.abstraction import SegmentationData
@@ -30,6 +31,24 @@ from cst_bayes.posterior import SegmentationPosterior, online_filter
 from models.bayes_linear import BayesLinear
 
 FIXTURE = Path(__file__).parent / "fixtures" / "hildensia_changepoint.npz"
+
+
+def _binomial_band(prob, n: int, k: float):
+    """Acceptance band ``[lo, hi]`` (counts) for ``X ~ Binomial(n, prob)`` and its exact
+    false-alarm probability ``P(X < lo) + P(X > hi)``.
+
+    The band is ``n * prob +- k`` binomial standard errors, widened on a side only where that
+    side's exact tail exceeds the normal one, ``Phi(-k)``, up to the exact binomial quantile:
+    so the normal claim ``2 Phi(-k)`` holds for every check, including cells with an expected
+    count of a few draws, where ``k`` standard errors are less than one draw.
+    """
+    prob = np.clip(np.asarray(prob, float), 0.0, 1.0)
+    half = k * np.sqrt(prob * (1 - prob) / n) * n
+    side = stats.norm.sf(k)
+    lo = np.maximum(np.minimum(np.ceil(n * prob - half - 1e-9),
+                               stats.binom.ppf(side, n, prob)), 0.0)
+    hi = np.maximum(np.floor(n * prob + half + 1e-9), stats.binom.isf(side, n, prob))
+    return lo, hi, stats.binom.cdf(lo - 1, n, prob) + stats.binom.sf(hi, n, prob)
 
 
 def _small_problem(T: int, seed: int, motor: bool = True):
@@ -164,11 +183,30 @@ def test_map_equals_exact_viterbi():
     assert float(ours.log_map) <= float(post.log_evidence)
 
 
+# False alarms of test_samples_follow_the_exact_marginals (S = 4000 exact draws, 31 binomial
+# checks; exact binomial tails under the test's own null, computed with _binomial_band):
+#   check                        tolerance                                 per-check rate
+#   changepoint freq, 8 free t   4.5 SE, heavy side +1..2 draws (binomial)   5.4e-6 .. 6.5e-6
+#   label freq, 9 free t         4.5 SE, heavy side +1..2 draws (binomial)   5.3e-6 .. 6.3e-6
+#   count freq, K = 2..10        4.5 SE, upper side +1..4 draws: the exact   1.8e-6 .. 6.1e-6
+#                                binomial quantile (K = 9, E = 4.6 draws:
+#                                <= 17 not 14; K = 10, E = 0.2: <= 4 not 2)
+#   5 cells of probability 0/1   exact (t = 0, forced t = 7, label at t = 2,  <= 1.4e-11
+#                                K = 0, 1)
+#   total (union bound): 1.33e-4 (4.7e-5 changepoints + 5.2e-5 labels + 3.4e-5 counts).
+# The plain 4.5-SE band (normal 6.8e-6 per check) had an exact total of 1.5e-3: the K = 10 cell
+# alone (expected 0.2 draws, band <= 2 draws) failed a correct sampler with probability 1.2e-3.
+# File total with test_particle_filter_evidence_is_unbiased (7.0e-5): 2.0e-4; every other test
+# here is deterministic.
+
+
 @pytest.mark.slow
 def test_samples_follow_the_exact_marginals():
-    """4000 exact draws: changepoint and label frequencies within 4.5 binomial standard errors
-    of the exact marginals at every step (false-alarm rate < 1e-4 over the ~40 checks), and
-    the count frequencies within 4.5 standard errors too."""
+    """4000 exact draws: changepoint, label and count frequencies within their binomial bands
+    (4.5 standard errors, widened to the exact binomial quantile where that is wider; see the
+    table above): per-check false-alarm rate <= 2 Phi(-4.5) = 6.8e-6, 1.33e-4 over the 31
+    checks (computed here from the exact binomial tails and asserted, so the figure stays true).
+    """
     data, model = _small_problem(10, 5)
     post = P.posterior_arrays(data, model, 0.3)
     S = 4000
@@ -177,15 +215,21 @@ def test_samples_follow_the_exact_marginals():
     forced = np.flatnonzero(np.asarray(data.forced))
     assert draws.changepoints[:, forced].all()
 
-    def check(freq, prob):
-        se = np.sqrt(np.maximum(prob * (1 - prob), 1e-12) / S)
-        assert np.all(np.abs(freq - prob) <= 4.5 * se + 1e-12), (freq, prob)
+    rates = []
 
-    check(draws.changepoints.mean(0), np.asarray(post.changepoint_prob))
-    check((draws.labels == 1).mean(0), np.asarray(post.label_prob)[:, 1])
-    freq = np.bincount(draws.num_segments, minlength=11)[int(post.count_offset):][
-        : post.count_prob.shape[0]] / S
-    check(freq, np.asarray(post.count_prob))
+    def check(hits, prob):
+        lo, hi, rate = _binomial_band(prob, S, 4.5)
+        rates.append(rate)
+        assert np.all((hits >= lo) & (hits <= hi)), (hits, lo, hi, prob)
+
+    check(draws.changepoints.sum(0), np.asarray(post.changepoint_prob))
+    check((draws.labels == 1).sum(0), np.asarray(post.label_prob)[:, 1])
+    hits = np.bincount(draws.num_segments, minlength=11)[int(post.count_offset):][
+        : post.count_prob.shape[0]]
+    check(hits, np.asarray(post.count_prob))
+    rates = np.concatenate(rates)
+    assert rates.size == 31 and rates.max() <= 2 * stats.norm.sf(4.5)
+    assert rates.sum() <= 1.34e-4  # the total stated above
     seg = draws.segments(0)
     assert seg[0][0] == 0 and seg[-1][1] == 10
 
@@ -193,9 +237,9 @@ def test_samples_follow_the_exact_marginals():
 @pytest.mark.slow
 def test_online_filter_equals_forward_pass_and_particles_bound_memory():
     """The streaming filter (its own buffers) reproduces the scan_evidence forward pass to 1e-10;
-    with N >= T particles it never resamples (identical); with N = 6 it holds <= 6 candidates,
-    its weights sum to 1, and its evidence estimate stays within 0.5 nat of the exact one
-    (measured 0.02 for this seed; 0.5 catches a wrong reweighting, which is off by nats)."""
+    with N >= T particles it never resamples (identical); with N = 6 it holds <= 6 candidates
+    and its weights sum to 1 (1e-10, rounding). Its evidence estimate is checked for bias by
+    ``test_particle_filter_evidence_is_unbiased``."""
     data, model = _small_problem(10, 6)
     T = 10
     fw = P.forward(data, model, 0.3)
@@ -217,12 +261,38 @@ def test_online_filter_equals_forward_pass_and_particles_bound_memory():
     cfg = piecewise_linear_config(mean_length=50)
     long = cfg.build_library().prepare(cfg.demonstration(frame))
     model = cfg.build_model()
-    exact_fw = P.forward(long, model, cfg.p)
     pf = P.filter_scan(long, model, cfg.p, jax.random.key(1), max_particles=6, resample_to=3,
                        keep=True)
     assert int(np.max(pf.num_particles)) <= 6
     np.testing.assert_allclose(np.asarray(pf.weights).sum(axis=(1, 2)), 1.0, atol=1e-10)
-    assert abs(float(pf.log_evidence[-1]) - float(exact_fw.log_evidence)) < 0.5
+    assert np.isfinite(np.asarray(pf.log_evidence)).all()
+
+
+@pytest.mark.slow
+def test_particle_filter_evidence_is_unbiased():
+    """The particle filter's evidence estimate is unbiased: ``E[exp(est - exact)] = 1``.
+
+    Stratified Optimal Resampling keeps a particle below the threshold ``c`` with probability
+    ``w / c`` and lifts its weight to ``c``, so every weight, and the evidence (linear in them),
+    is unbiased. Data: the T = 10 problem, N = 3 candidates resampled to M = 2 (a resampling at
+    almost every step); 4000 keys in one vmapped call (~2 s). Tolerance: 4 sample standard
+    errors of the mean ratio (SE 0.0017): false-alarm rate 6.3e-5 (two-sided normal), 7.0e-5
+    with the O(1/K) Edgeworth term of a Studentized mean (the ratio takes 13 values in
+    [0.74, 1.10], skewness -1.15, excess kurtosis 0.38, measured over 100,000 keys, whose mean
+    ratio was 1.00045 +- 0.00033). Over 300 other key seeds of 4000 keys the statistic had sd
+    0.95 and max |z| 2.6. Power: without the lift (survivors keep their own weight) the mean
+    ratio is 0.6195 (SE 0.0016, 239 SE below 1); with it 0.99996 (SE 0.0017).
+    """
+    data, model = _small_problem(10, 6)
+    exact_log_z = float(P.forward(data, model, 0.3).log_evidence)
+    K = 4000
+    run = jax.jit(jax.vmap(lambda k: P.filter_scan(
+        data, model, 0.3, k, max_particles=3, resample_to=2).log_evidence[-1]))
+    ratio = np.exp(np.asarray(run(jax.random.split(jax.random.key(2012), K))) - exact_log_z)
+    se = ratio.std(ddof=1) / np.sqrt(K)
+    assert ratio.std() > 0.05  # particles really are dropped: the estimate is not exact
+    assert se < 0.005  # the test has power: a 2% bias is > 4 SE
+    assert abs(ratio.mean() - 1.0) <= 4 * se, (ratio.mean(), se)
 
 
 @pytest.mark.slow

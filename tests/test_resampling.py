@@ -1,10 +1,29 @@
 """Resamplers: the SOR threshold, sure survivors, survivor counts and inclusion frequencies.
 
-Frequencies are checked over R independent keys (one ``vmap``-ped call). For a particle kept
-with probability ``pi``, the empirical frequency has standard error ``sqrt(pi (1 - pi) / R)``;
-we allow 5 standard errors per particle, so with ~100 particles the chance that a correct
-implementation fails is below 100 * 5.7e-7 (two-sided normal tail), while an error of 0.02 in
-any ``pi`` near 1/2 fails (5 SE at R = 20,000 is 0.018).
+Frequencies are checked over R = 20,000 independent keys (one ``vmap``-ped call). A particle
+kept with probability ``pi`` is kept ``X ~ Binomial(R, pi)`` times; the band is 5 standard
+errors ``sqrt(R pi (1 - pi))``, widened on a side only where that side's exact binomial tail
+exceeds the normal ``Phi(-5) = 2.9e-7`` (``_binomial_band``), so every check's false-alarm rate
+is at most ``2 Phi(-5) = 5.7e-7``. Exact binomial tails under each test's own null (computed by
+the tests, which assert the totals below):
+
+    check                                  tolerance                           per-check rate
+    SOR inclusion, 74 particles            5 SE; heavy side +1..5 draws        1.8e-7 .. 5.7e-7
+      (pi 1.2e-3 .. 0.94)                                                     sum 3.2e-5
+    systematic inclusion, 88 particles     5 SE; heavy side +1..5 draws; for   1.9e-8 .. 4.5e-7
+      (pi 7.9e-6 .. 0.89)                  the 21 with R pi < 5 draws the      sum 1.8e-5
+                                           binomial quantile (R pi = 0.16:
+                                           <= 5 draws, not <= 2)
+    SOR mean survivor count = M            max(5 SE, 1e-3); the count is M     < 1e-13 per key
+                                           for every key (stratification) up   (fails only if
+                                           to rounding at ~90 stratum          >= 26 keys err)
+                                           boundaries (gap <= 1.8e-15 each)
+    file total (union bound)                                                   5.0e-5
+
+The plain 5-SE band had exact totals of 6.0e-5 (SOR: its rarest particles, R pi = 24, at
+6.2e-6 each) and 5.4e-3 (systematic: particles with R pi < 1, whose band was under one draw
+wide, at up to 9.3e-4 each). Power: a bias of 0.03 in a ``pi`` near 1/2 (8.5 SE) fails with
+probability 0.9998, a bias of 0.02 (5.7 SE) with probability 0.74.
 """
 
 from __future__ import annotations
@@ -13,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy import stats
 
 from cst_bayes.config import RESAMPLERS as CONFIG_RESAMPLERS
 from cst_bayes.inference.resampling import (
@@ -23,6 +43,33 @@ from cst_bayes.inference.resampling import (
 )
 
 R = 20_000
+K_SE = 5.0  # standard errors per frequency check: two-sided normal rate 2 Phi(-5) = 5.7e-7
+
+
+def _binomial_band(prob, n, k=K_SE):
+    """Acceptance band ``[lo, hi]`` (counts) for ``X ~ Binomial(n, prob)`` and its exact
+    false-alarm probability ``P(X < lo) + P(X > hi)``.
+
+    ``n * prob +- k`` standard errors, widened on a side only where that side's exact binomial
+    tail exceeds the normal ``Phi(-k)``, to the binomial quantile: where ``k`` standard errors
+    are a few draws (``n * prob`` of order 1) the normal band fails a correct resampler far more
+    often than ``2 Phi(-k)``.
+    """
+    prob = np.clip(np.asarray(prob, float), 0.0, 1.0)
+    half = k * np.sqrt(prob * (1 - prob) / n) * n
+    side = stats.norm.sf(k)
+    lo = np.maximum(np.minimum(np.ceil(n * prob - half - 1e-9),
+                               stats.binom.ppf(side, n, prob)), 0.0)
+    hi = np.maximum(np.floor(n * prob + half + 1e-9), stats.binom.isf(side, n, prob))
+    return lo, hi, stats.binom.cdf(lo - 1, n, prob) + stats.binom.sf(hi, n, prob)
+
+
+def _check_frequencies(keep, pi):
+    """Every column's hit count inside its band; returns the per-check false-alarm rates."""
+    lo, hi, rate = _binomial_band(pi, keep.shape[0])
+    hits = keep.sum(axis=0)
+    assert np.all((hits >= lo) & (hits <= hi)), (hits, lo, hi, pi)
+    return rate
 
 
 def _weights(seed, S=100, dead=10):
@@ -80,8 +127,9 @@ def test_sor_sure_particles_always_survive_and_counts_are_m():
     assert not keep[:, ~np.asarray(alive)].any()
     counts = keep.sum(axis=1)
     assert counts.max() <= M
-    # E[count] = M; stratification makes the count exactly M up to rounding of the cumsum,
-    # so the 5-standard-error band is tiny: check it, and that the mean is within it
+    # E[count] = M; stratification makes the count exactly M up to rounding of the cumsum
+    # (measured: M for all 20,000 keys), so the 5-standard-error band is tiny: check it, and
+    # that the mean is within it (false alarm < 1e-13 per key; see the module docstring)
     se = counts.std() / np.sqrt(R)
     assert abs(counts.mean() - M) <= max(5 * se, 1e-3)
 
@@ -94,9 +142,8 @@ def test_sor_inclusion_frequencies_are_w_over_c():
     lw_np, alive_np = np.asarray(lw), np.asarray(alive)
     rest = alive_np & (lw_np < log_c)
     pi = np.exp(lw_np[rest] - log_c)
-    freq = keep[:, rest].mean(axis=0)
-    se = np.sqrt(pi * (1 - pi) / R)
-    assert np.all(np.abs(freq - pi) <= 5 * se + 1e-12)
+    rate = _check_frequencies(keep[:, rest], pi)
+    assert rate.size == 74 and rate.sum() <= 3.3e-5  # the rates of the module docstring
     assert pi.max() > 0.2  # the check has power: some probabilities are far from 0 and 1
 
 
@@ -111,9 +158,8 @@ def test_systematic_keeps_a_subset_with_probability_min_one_mw():
     assert keep[:, share >= 1].all()  # a particle spanning a whole spacing is always hit
     assert not keep[:, ~alive_np].any()
     small = alive_np & (share < 1)
-    pi = share[small]
-    se = np.sqrt(pi * (1 - pi) / R)
-    assert np.all(np.abs(keep[:, small].mean(axis=0) - pi) <= 5 * se + 1e-12)
+    rate = _check_frequencies(keep[:, small], share[small])
+    assert rate.size == 88 and rate.sum() <= 1.9e-5  # the rates of the module docstring
 
 
 @pytest.mark.parametrize("name", sorted(RESAMPLERS))

@@ -21,8 +21,17 @@ points ``u, u + 1, ..., u + L - 1`` laid over the cumulative sums of ``w_i / c``
 both dropped by chance alone. Among all resamplers that keep ``M`` particles with unbiased
 weights it minimises the expected squared error (the "optimal" of its name).
 
-The order of the slots is the stratification order; the online detector passes the particles
-sorted by changepoint position, as Fearnhead and Liu do.
+The order of the slots is the stratification order, and the callers pass their particles in
+slot order, not sorted by changepoint position: the online detector
+(:mod:`cst_bayes.inference.online`) puts the particles of a new changepoint, one per allowed
+abstraction, into the first free slots, and the online filter of
+:mod:`cst_bayes.inference.posterior` puts a new candidate into the first free slot; slots freed
+by resampling or by the motor rule are reused, so after the first resampling neighbouring slots
+can hold changepoints far apart in time. The marginal survival probabilities ``min(1, w_i / c)``
+(hence the unbiased weights) do not depend on the order; only the joint law of who is dropped
+together does: the stratification spreads the survivors evenly over the slot order (one per
+unit of cumulative ``w_i / c``), not over the changepoint positions as Fearnhead and Liu's
+ordering by position does.
 """
 
 from __future__ import annotations
