@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cst_bayes.domains.red_room import OBJECT_SPECS, RedRoom
+from cst_bayes.domains.red_room import OBJECT_SPECS, RedRoom, run_controller
 from cst_bayes.domains.red_room.robot import EXTENDED
 from cst_bayes.domains.red_room.sensing import wrap
 
@@ -29,7 +29,7 @@ def assert_at(sim: RedRoom, obj: str) -> None:
 
 
 def run_ok(sim: RedRoom, name: str, phases: list[str] | None = None) -> None:
-    res = sim.run_controller(name)
+    res = run_controller(sim, name)
     assert res.success, (name, res, sim.state_dict())
     if phases is not None:
         assert res.phases == phases
@@ -79,7 +79,7 @@ def test_directional_hand_moves_travel_14_cm_in_free_space() -> None:
                                  ("hand_down", 2, -1)):
             run_ok(sim, "hand_extend")
             before = sim.robot.hand_local() * 100
-            res = sim.run_controller(name)
+            res = run_controller(sim, name)
             assert res.success and res.reason == "ok"
             for _ in range(4):  # let the servo settle on the final target
                 sim.step("hand", (0.0, 0.0, 0.0))
@@ -92,7 +92,7 @@ def test_hand_controllers_need_an_object() -> None:
     with RedRoom(seed=0, noise=False) as sim:
         assert sim.location() == "none"
         for name in ("hand_extend", "hand_forward"):
-            res = sim.run_controller(name)
+            res = run_controller(sim, name)
             assert not res.success and res.reason == "not applicable" and res.steps == 0
 
 
@@ -105,7 +105,7 @@ def test_until_phase_runs_only_that_phase() -> None:
             return float(wrap(np.arctan2(spec.marker[1] * 100 - y, spec.marker[0] * 100 - x) - th))
 
         start = bearing()
-        res = sim.run_controller("navigate_button", until_phase="align")
+        res = run_controller(sim, "navigate_button", until_phase="align")
         assert res.success and res.phases == ["navigate_button:align"]
         # the align phase backs onto the button's normal at its pre-approach distance,
         # turning to face the button at the end
@@ -114,7 +114,7 @@ def test_until_phase_runs_only_that_phase() -> None:
         assert abs(y - spec.marker[1] * 100) < NAV_TOL_CM
         assert np.hypot(x - px, y - py) < 3.0
         assert abs(bearing()) < 0.2 and abs(start) > 0.5
-        res = sim.run_controller("navigate_button")  # aligned: only the approach is left
+        res = run_controller(sim, "navigate_button")  # aligned: only the approach is left
         assert res.phases == ["navigate_button:approach"]
         assert_at(sim, "button")
 

@@ -5,10 +5,21 @@ import json
 
 import pytest
 
+import cst_bayes.domains.red_room.experiment as experiment
 from cst_bayes.domains.red_room import EXPECTED_SKILLS, record_demonstrations
 from cst_bayes.domains.red_room.config import red_room_config
 from cst_bayes.domains.red_room.experiment import PAPER_TABLE2, run
 from cst_bayes.segmentation import segment_demo
+
+
+def titles_at_top(fig) -> list[str]:
+    """The visible, non-empty titles drawn above a figure's top panel: the figure's own texts
+    (a suptitle among them) and the top axes' left, centre and right titles."""
+    texts = [t.get_text() for t in fig.texts if t.get_visible()]
+    top = fig.axes[0]
+    if top.title.get_visible():
+        texts += [top.get_title(loc) for loc in ("left", "center", "right")]
+    return [t for t in texts if t.strip()]
 
 
 @pytest.mark.slow
@@ -26,7 +37,15 @@ def test_one_demonstration_segments_into_the_ten_skills_of_table2():
 
 
 @pytest.mark.slow
-def test_experiment_writes_its_outputs(tmp_path):
+def test_experiment_writes_its_outputs(tmp_path, monkeypatch):
+    figure15 = []
+    make_figure15 = experiment._figure15
+
+    def keep_figure15(*args):
+        figure15.append(make_figure15(*args))
+        return figure15[-1]
+
+    monkeypatch.setattr(experiment, "_figure15", keep_figure15)
     summary = run(tmp_path, n_demos=2, seed=0, render=True, replay_trials=1)
     for name in ("summary.json", "table2.md", "tree.json", "config.toml", "demo0.csv",
                  "demo1.csv", "figure15.png", "room_map.png", "room.png"):
@@ -41,6 +60,10 @@ def test_experiment_writes_its_outputs(tmp_path):
     assert set(replay["per_skill"]) <= {f"{r}" for r in EXPECTED_SKILLS}
     assert all(0.0 <= v <= 1.0 for v in replay["per_skill"].values())
     assert 0.0 <= replay["chain"] <= 1.0 and replay["trials"] == 1
+    # Figure 15 has one title line at the top, not plot_chain's axes title under a suptitle
+    (fig,) = figure15
+    (title,) = titles_at_top(fig)
+    assert "\n" not in title and "demo0" in title and "Figure 15" in title
 
 
 def test_red_room_subcommand_rejects_bad_arguments(capsys):

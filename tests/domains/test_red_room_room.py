@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cst_bayes.domains.red_room import OBJECT_SPECS, RedRoom
+from cst_bayes.domains.red_room import OBJECT_SPECS, RedRoom, run_controller
 from cst_bayes.domains.red_room.room import BUTTON_LINK, DOOR_LINK
 
 
@@ -21,8 +21,8 @@ def place_at(sim: RedRoom, obj: str) -> None:
 
 def actuate(sim: RedRoom, obj: str, move: str) -> None:
     place_at(sim, obj)
-    assert sim.run_controller("hand_extend").success
-    assert sim.run_controller(move).success
+    assert run_controller(sim, "hand_extend").success
+    assert run_controller(sim, move).success
 
 
 def wait(sim: RedRoom, seconds: float) -> None:
@@ -96,9 +96,9 @@ def test_switch_is_reachable_only_through_the_open_door(sim: RedRoom) -> None:
     wait(sim, 0.5)
     # door shut: the switch is out of sight, and driving through is blocked by the door
     assert "switch" not in sim.visible_objects()
-    res = sim.run_controller("navigate_switch")
+    res = run_controller(sim, "navigate_switch")
     assert not res.success and res.reason == "not visible"
-    res = sim.run_controller("navigate_entrance")
+    res = run_controller(sim, "navigate_entrance")
     assert not res.success and res.reason == "blocked"
     assert sim.location() == "none"
     assert sim.pose()[0] < 355.0 - 15.0  # stopped by the door, still in the room
@@ -114,6 +114,6 @@ def test_switch_is_reachable_only_through_the_open_door(sim: RedRoom) -> None:
     actuate(sim, "button", "hand_forward")
     actuate(sim, "handle", "hand_down")
     for name in ("navigate_entrance", "navigate_switch", "hand_extend", "hand_forward"):
-        res = sim.run_controller(name)
+        res = run_controller(sim, name)
         assert res.success, (name, res)
     assert sim.task_state().switch_pressed and sim.done

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cst_bayes.domains.red_room import COLUMNS, OBJECT_SPECS, OBJECTS, RedRoom
+from cst_bayes.domains.red_room import COLUMNS, OBJECT_SPECS, OBJECTS, RedRoom, run_controller
 from cst_bayes.domains.red_room.sensing import FOV
 
 # Noise off: features equal the geometry of the logged (true) pose to float precision, and the
@@ -107,7 +107,7 @@ def test_noise_is_small_seeded_and_deterministic() -> None:
     def run(seed: int):
         with RedRoom(seed=seed, noise=True) as sim:
             sim.recording = True
-            sim.run_controller("navigate_button", until_phase="align")
+            run_controller(sim, "navigate_button", until_phase="align")
             return sim.frame()
 
     a, b, c = run(7), run(7), run(8)

@@ -51,7 +51,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -67,9 +66,7 @@ from cst_bayes.domains.red_room.room import (
     WALL_T,
 )
 from cst_bayes.domains.red_room.sensing import wrap
-
-if TYPE_CHECKING:
-    from cst_bayes.domains.red_room.sim import RedRoom
+from cst_bayes.domains.red_room.sim import RedRoom
 
 __all__ = [
     "Command", "ControllerResult", "CONTROLLERS", "HAND_PRIMITIVES", "HAND_LABELS",
@@ -264,10 +261,7 @@ def _aligned(sim: RedRoom, obj: str) -> bool:
     """On the object's normal (within 4 cm) and in front of its reach pose."""
     spec = OBJECT_SPECS[obj]
     pos, _ = _pose_m(sim)
-    rel = pos - np.asarray(spec.marker[:2])
-    n = np.asarray(spec.normal)
-    along = float(rel @ n)
-    lateral = float(abs(rel[0] * n[1] - rel[1] * n[0]))
+    along, lateral = spec.normal_offsets(pos)
     return lateral < 0.04 and spec.reach + 0.02 < along < ALIGNED_MAX
 
 

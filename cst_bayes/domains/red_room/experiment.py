@@ -13,7 +13,10 @@ import json
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["PAPER_TABLE2", "MERGE_PRIOR", "run"]
 
@@ -61,6 +64,26 @@ def _demo_segments(forest, name: str) -> list[tuple[int, int, str, int]]:
     return sorted(out)
 
 
+def _figure15(chain: Any, demo: Any, library: Any) -> Figure:
+    """The paper's Figure 15 for one demonstration: :func:`cst_bayes.plotting.plot_chain` with
+    one title, plot_chain's own (demonstration, skills, method, log MAP), citing the figure.
+
+    Args:
+        chain: the demonstration's segmentation (a :class:`~cst_bayes.SkillChain`).
+        demo: the demonstration.
+        library: the abstraction library.
+
+    Returns:
+        The matplotlib Figure.
+    """
+    from cst_bayes.plotting import plot_chain
+
+    fig = plot_chain(chain, demo, library)
+    top = fig.axes[0]  # the return panel, which plot_chain titles
+    top.set_title(f"{top.get_title()}; cf. Figure 15")
+    return fig
+
+
 def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int) -> list[str]:
     import matplotlib
 
@@ -69,11 +92,10 @@ def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int)
 
     from cst_bayes.domains.red_room.render import draw_room, render_image
     from cst_bayes.domains.red_room.sim import RedRoom
-    from cst_bayes.plotting import abstraction_colors, plot_chain
+    from cst_bayes.plotting import abstraction_colors
 
     written = []
-    fig = plot_chain(chains[0], demos[0], library)
-    fig.suptitle(f"{demos[0].name}: segmented into {len(chains[0])} skills (cf. Figure 15)")
+    fig = _figure15(chains[0], demos[0], library)
     fig.savefig(out / "figure15.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     written.append("figure15.png")

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cst_bayes.domains.red_room.controllers import HAND_PRIMITIVES
+from cst_bayes.domains.red_room.controllers import HAND_PRIMITIVES, run_controller
 from cst_bayes.domains.red_room.room import TOUCHABLE
 from cst_bayes.domains.red_room.sim import RedRoom
 
@@ -261,7 +261,7 @@ def learn_task(seed: int = 0, max_episodes: int = 30, max_controllers: int = 400
                 a = max((acts[i] for i in order), key=lambda c: q.get((s, c), 0.0))
                 if not model.tried(s, a):
                     explored += 1
-                res = sim.run_controller(a, record=False)
+                res = run_controller(sim, a, record=False)
                 s2 = abstract_state(sim)
                 model.visit(s2, [] if s2.switch_pressed else applicable(sim))
                 model.update(s, a, s2, max(res.sim_seconds, 1.0))

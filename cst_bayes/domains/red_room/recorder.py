@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from cst_bayes.domains.red_room.controllers import run_controller
 from cst_bayes.domains.red_room.learning import OPTIMAL_POLICY
 from cst_bayes.domains.red_room.robot import RETRACTED
 from cst_bayes.domains.red_room.room import OBJECTS, WORLD_BOUNDS_CM
@@ -115,7 +116,7 @@ def run_unlogged(sim: RedRoom, name: str, until_phase: str | None = None) -> Non
     Raises:
         DemonstrationFailed: the controller reported failure.
     """
-    res = sim.run_controller(name, until_phase=until_phase, record=False)
+    res = run_controller(sim, name, until_phase=until_phase, record=False)
     if not res.success:
         raise DemonstrationFailed(f"{name} failed ({res.reason}): {sim.state_dict()}")
 
@@ -162,7 +163,7 @@ def record_demonstration(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -
     sim.log = []
     try:
         for name in policy:
-            res = sim.run_controller(name)
+            res = run_controller(sim, name)
             if not res.success:
                 raise DemonstrationFailed(
                     f"{name} failed ({res.reason}) in demonstration with seed {sim.seed}: "

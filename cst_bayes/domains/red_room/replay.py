@@ -45,7 +45,14 @@ from cst_bayes.domains.red_room.recorder import (
     skill_of,
 )
 from cst_bayes.domains.red_room.room import OBJECT_SPECS
-from cst_bayes.domains.red_room.sim import CONTROL_HZ, HAND_MAX, V_MAX, W_MAX, RedRoom
+from cst_bayes.domains.red_room.sim import (
+    ACTION_COLUMNS,
+    CONTROL_HZ,
+    HAND_MAX,
+    V_MAX,
+    W_MAX,
+    RedRoom,
+)
 
 __all__ = ["GOALS", "PERTURBATION", "TABLE2_ABSTRACTIONS", "SplinePolicy", "ReplayTrial",
            "ReplayResult", "ALIGN_TOLERANCE", "skill_object", "skill_motor", "goal_reached",
@@ -79,10 +86,7 @@ def skill_motor(skill: str) -> str:
 def _on_normal(sim: RedRoom, obj: str) -> bool:
     spec = OBJECT_SPECS[obj]
     x, y, _ = sim.robot.pose()
-    rel = np.array([x, y]) - np.asarray(spec.marker[:2])
-    n = np.asarray(spec.normal)
-    along = float(rel @ n)
-    lateral = float(abs(rel[0] * n[1] - rel[1] * n[0]))
+    along, lateral = spec.normal_offsets(np.array([x, y]))
     return lateral < ALIGN_TOLERANCE and abs(along - spec.pre) < ALIGN_TOLERANCE
 
 
@@ -238,7 +242,17 @@ class _Runner:
     max_steps: int
 
 
-def _ridge_runner(skill: str, node_skill, successor, steps: int) -> _Runner:  # noqa: ARG001
+def _ridge_runner(skill: str, node_skill: Any, steps: int) -> _Runner:
+    """Run a tree skill's ridge policy until its value fit says the goal is reached.
+
+    Args:
+        skill: the Table 2 skill name.
+        node_skill: the tree node's fitted :class:`~cst_bayes.skill.Skill`.
+        steps: the demonstrated length of the skill (sets the step budget).
+
+    Returns:
+        The skill's :class:`_Runner`.
+    """
     motor = skill_motor(skill)
     cols = list(node_skill.abstraction.columns)
     acts = list(node_skill.actions)
@@ -366,8 +380,8 @@ def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 10, s
     runners: dict[str, list[_Runner]] = {}
     for kind in kinds:
         if kind == "ridge":
-            runners[kind] = [_ridge_runner(n, skills[n]["ridge"], skills[n]["successor"],
-                                           int(skills[n]["steps"])) for n in names]
+            runners[kind] = [_ridge_runner(n, skills[n]["ridge"], int(skills[n]["steps"]))
+                             for n in names]
         elif kind == "spline":
             runners[kind] = [_spline_runner(n, skills[n]["spline"]) for n in names]
         else:
@@ -483,8 +497,6 @@ def replay_forest(forest, frames: Mapping[str, Any], trials: int = 10, seed: int
         progress: called with a message after each trial.
     """
     import warnings
-
-    from cst_bayes.domains.red_room.sim import ACTION_COLUMNS
 
     if "ridge" in kinds and not all(s.policy is not None for s in forest.skills.values()):
         from cst_bayes.config import CSTConfig

@@ -105,6 +105,20 @@ class ObjectSpec:
         """Heading (rad) that faces the object along its normal."""
         return float(np.arctan2(-self.normal[1], -self.normal[0]))
 
+    def normal_offsets(self, xy: np.ndarray) -> tuple[float, float]:
+        """Where a point (x, y) (m) lies relative to the object's normal.
+
+        Args:
+            xy: the point in the room frame (m).
+
+        Returns:
+            (along, lateral): its distance (m) from the marker along the normal, and its
+            (unsigned) distance (m) from the normal's line.
+        """
+        rel = np.asarray(xy) - np.asarray(self.marker[:2])
+        n = np.asarray(self.normal)
+        return float(rel @ n), float(abs(rel[0] * n[1] - rel[1] * n[0]))
+
 
 BUTTON_LINK, HANDLE_LINK, DOOR_LINK, SWITCH_LINK = 0, 1, 2, 3
 _DOOR_MID = 0.5 * (DOOR_Y[0] + DOOR_Y[1])

@@ -47,7 +47,10 @@ SIGMA_DIST = (0.6, 0.0)
 SIGMA_ANGLE = 0.018
 SIGMA_HAND = (0.25, 0.0)
 ALPHA = 1.0
-"""Weight of a new measurement in the exponential filter (1: no smoothing)."""
+"""Weight of a new measurement in the exponential filter (1: no smoothing). Not a bitwise
+no-op: ``old + 1.0 * (z - old)`` (and the wrapped angle update) rounds differently from ``z``
+in about 1 % of the logged feature values, by at most ~1.5e-14, so using ``z`` directly would
+change the recorded demonstrations in their last bits."""
 PERIPHERAL = 3.0
 """Noise factor of objects measured in the periphery of the view (not the gaze object)."""
 RAY_STANDOFF = 0.03

@@ -11,6 +11,9 @@ import pandas as pd
 from cst_bayes.domains.red_room.client import Client
 from cst_bayes.domains.red_room.robot import EXTENDED, Robot
 from cst_bayes.domains.red_room.room import (
+    DOOR_LIFT,
+    DOOR_LINK,
+    DOOR_SPEED,
     OBJECT_SPECS,
     OBJECTS,
     START_POSE,
@@ -107,7 +110,9 @@ class RedRoom:
     """The simulated Red Room (headless pybullet, deterministic given the seed).
 
     Use it as a context manager (``with RedRoom(seed=0) as sim:``) or call :meth:`close`.
-    Poses are in the room frame, in centimetres and radians. :meth:`step` advances 1/8 s.
+    Poses are in the room frame, in centimetres and radians. :meth:`step` advances 1/8 s. The
+    innate controllers run on it with
+    :func:`~cst_bayes.domains.red_room.controllers.run_controller`.
 
     Attributes:
         recording: when True, :meth:`step` appends its row to :attr:`log`.
@@ -337,24 +342,7 @@ class RedRoom:
         """The recorded rows as a DataFrame with :data:`COLUMNS`."""
         return rows_to_frame(self.log)
 
-    # ------------------------------------------------------------------ controllers
-    def run_controller(self, name: str, until_phase: str | None = None,
-                       record: bool = True) -> Any:
-        """Run one innate controller to completion (see :mod:`.controllers`).
-
-        Args:
-            name: a controller name, e.g. "navigate_button", "hand_extend", "hand_forward".
-            until_phase: run only this phase (e.g. "align"), see
-                :func:`~cst_bayes.domains.red_room.controllers.run_controller`.
-            record: log the steps (when :attr:`recording` is on).
-
-        Returns:
-            A :class:`~cst_bayes.domains.red_room.controllers.ControllerResult`.
-        """
-        from cst_bayes.domains.red_room.controllers import run_controller
-
-        return run_controller(self, name, until_phase=until_phase, record=record)
-
+    # ------------------------------------------------------------------ snapshots
     def snapshot(self) -> Snapshot:
         """Save the whole simulation state (physics, room latches, sensor, robot commands,
         clock) so that :meth:`restore` can return to it, e.g. to replay several policies from
@@ -373,8 +361,6 @@ class RedRoom:
         """Return to a :meth:`snapshot` of this simulator (its world must not have been reset
         since). Motor commands are not part of pybullet's saved state, so the arm target, the
         brakes and the door motor are commanded again."""
-        from cst_bayes.domains.red_room.room import DOOR_LIFT, DOOR_LINK, DOOR_SPEED
-
         self.bc.restoreState(stateId=snap.bullet)
         self.t, self.steps = snap.t, snap.steps
         lg = self.logic
