@@ -92,7 +92,7 @@ def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int)
 
     from cst_bayes.domains.red_room.render import draw_room, render_image
     from cst_bayes.domains.red_room.sim import RedRoom
-    from cst_bayes.plotting import abstraction_colors
+    from cst_bayes.plotting import abstraction_colors, plot_forest
 
     written = []
     fig = _figure15(chains[0], demos[0], library)
@@ -121,7 +121,7 @@ def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # constrained layout on a deep tree
-        fig = forest.plot()
+        fig = plot_forest(forest)
         fig.savefig(out / "tree.png", dpi=110, bbox_inches="tight")
     plt.close(fig)
     written.append("tree.png")
@@ -158,7 +158,7 @@ def run(
     from cst_bayes.domains.red_room.config import red_room_config
     from cst_bayes.domains.red_room.learning import learn_task
     from cst_bayes.domains.red_room.recorder import record_demonstrations
-    from cst_bayes.tree import build_tree
+    from cst_bayes.trees import build_tree
 
     say = progress or (lambda msg: None)
     out = Path(out)

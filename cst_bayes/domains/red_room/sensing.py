@@ -1,4 +1,4 @@
-"""Stereo-like sensing of the salient objects: field of view, occlusion, noise and filtering.
+"""Stereo-like sensing of the salient objects: field of view, occlusion and noise.
 
 For each object ``o`` the robot senses, at 8 Hz:
 
@@ -20,7 +20,7 @@ Measurements carry seeded Gaussian noise (standard deviation 0.6 cm for distance
 for angles, 0.25 cm per axis for hand differences; three times that for objects seen in the
 periphery of the view, i.e. every object but the gaze object, which the head keeps centred in
 both images). The noise does not grow with distance, so that one motion is measured equally well
-along its length. The measurements are not smoothed (``ALPHA = 1``: an exponential filter's lag
+along its length. Each step's measurements are used as they are, not smoothed (a filter's lag
 would blur where one motion ends and the next begins; the noise is that of a filtered
 estimate). While an object is out of view its last values are held (from a noisy prior map at
 reset if it has never been in view); when it comes back into view (or the head turns to it,
@@ -46,11 +46,6 @@ FEATURE_SUFFIXES = ("dist", "angle", "dx", "dy", "dz")
 SIGMA_DIST = (0.6, 0.0)
 SIGMA_ANGLE = 0.018
 SIGMA_HAND = (0.25, 0.0)
-ALPHA = 1.0
-"""Weight of a new measurement in the exponential filter (1: no smoothing). Not a bitwise
-no-op: ``old + 1.0 * (z - old)`` (and the wrapped angle update) rounds differently from ``z``
-in about 1 % of the logged feature values, by at most ~1.5e-14, so using ``z`` directly would
-change the recorded demonstrations in their last bits."""
 PERIPHERAL = 3.0
 """Noise factor of objects measured in the periphery of the view (not the gaze object)."""
 RAY_STANDOFF = 0.03
@@ -75,7 +70,7 @@ class Sensor:
         robot: the robot.
         room: the room's body id.
         rng: random generator for the measurement noise.
-        noise: add noise and filter (True) or report exact values (False).
+        noise: add noise (True) or report exact values (False).
     """
 
     def __init__(self, bc: Client, robot: Robot, room: int, rng: np.random.Generator,
@@ -87,7 +82,7 @@ class Sensor:
         self.reset()
 
     def reset(self) -> None:
-        """Initialise the filters with one (noisy) measurement of every object, in view or not.
+        """Take one (noisy) measurement of every object, in view or not.
 
         This stands for a prior map of the room: an object that has never been in view holds
         this initial estimate until it is first seen.
@@ -166,24 +161,15 @@ class Sensor:
     def update(self) -> None:
         """Take one measurement of every visible object (call once per control step)."""
         truth = self.true_features()
-        was = self.visible
         self.visible = self.in_view()
         for o in OBJECTS:
-            if not self.visible[o]:
-                continue
-            z = self._measure(truth[o], o)
-            if not self.noise or not was.get(o, False):
-                self.values[o] = z  # exact, or (re)acquired: the filter restarts
-                continue
-            old = self.values[o]
-            new = old + ALPHA * (z - old)
-            new[1] = float(wrap(old[1] + ALPHA * float(wrap(z[1] - old[1]))))
-            self.values[o] = new
+            if self.visible[o]:
+                self.values[o] = self._measure(truth[o], o)
 
     def look(self) -> None:
         """The head has just turned to a new gaze object: measure it and every object that
-        came into view afresh (restarting their filters), so that the next logged row already
-        holds them at the precision of their new place in the view."""
+        came into view afresh, so that the next logged row already holds them at the precision
+        of their new place in the view."""
         truth = self.true_features()
         was = self.visible
         self.visible = self.in_view()

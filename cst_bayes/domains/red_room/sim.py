@@ -121,7 +121,7 @@ class RedRoom:
 
     Args:
         seed: seed of the start-pose perturbation and of the sensor noise.
-        noise: sensor noise and filtering on (True) or exact features (False).
+        noise: sensor noise on (True) or exact features (False).
         start_pose_noise: start-pose perturbation half-widths (cm, rad); None for the nominal
             start pose.
         pose: an explicit start pose (x cm, y cm, heading rad); overrides the perturbation.
