@@ -19,9 +19,11 @@ import time
 import jax
 import numpy as np
 
-from cst_bayes.inference import exact
-from cst_bayes.inference import posterior as P
-from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
+jax.config.update("jax_enable_x64", True)  # this script's choice; the library scopes its own
+
+from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config  # noqa: E402
+from cst_bayes.inference import exact  # noqa: E402
+from cst_bayes.inference import posterior as P  # noqa: E402
 
 
 def _timed(fn, repeats: int) -> float:

@@ -1,8 +1,8 @@
 """Segmentation speed at equal accuracy: cst_bayes online and exact against peer detectors.
 
-One run, one machine, one seeded data set per size (``cst_bayes.domains.synthetic.piecewise_linear``:
-a signal regressed on a covariate with coefficients that jump at geometric times, mean segment
-150, noise 1). Every time sits beside its F1 score (a detected changepoint matches a true one
+One run, one machine, one seeded data set per size
+(``cst_bayes.domains.synthetic.piecewise_linear``: a signal regressed on a covariate with
+coefficients that jump at geometric times, mean segment 150, noise 1). Every time sits beside its F1 score (a detected changepoint matches a true one
 within 5 steps, one-to-one). Rows:
 
 * cst_bayes online (N = 120, M = 60) at T = 10^3, 10^4, 10^5, with its time per step;
@@ -206,12 +206,14 @@ def bench_many(cfg, model, library, params, B=256, T=1000) -> dict:
     import jax
 
     from cst_bayes.inference import online
+    from cst_bayes.inference.data import stack_padded
     from cst_bayes.inference.result import decode, unstack
 
     demos = [prepare(cfg, library, T, seed=1000 + i) for i in range(B)]
-    batch = online.prepare_many([d for d, _ in demos])
+    batch = stack_padded([d for d, _ in demos])
     keys = jax.random.split(jax.random.key(0), B)
-    online.online_map_segmentation_batch(model, batch, params, keys).log_map.block_until_ready()  # compile
+    # compile
+    online.online_map_segmentation_batch(model, batch, params, keys).log_map.block_until_ready()
     t0 = time.perf_counter()
     res = online.online_map_segmentation_batch(model, batch, params, keys)
     res.log_map.block_until_ready()
@@ -283,10 +285,10 @@ def main(argv=None) -> int:
         run_peer_child(args.peer, args.T)
         return 0
 
-    from cst_bayes.inference.online import OnlineParams
+    from cst_bayes.segmentation.pipeline import online_params
 
     cfg, model, library = cst_setup()
-    params = OnlineParams.from_config(cfg)
+    params = online_params(cfg)
     desc = machine()
     print(f"# bench_segment: {desc}; {pinned}", flush=True)
     no_peers = peers_available()
@@ -379,7 +381,8 @@ def write_readme(table, flat, desc, pinned, args):
     text = path.read_text() if path.exists() else "# Benchmarks\n"
     section = (
         f"{START}\n## Segmentation: `bench_segment.py`\n\n"
-        f"Machine: {desc}; {pinned}. Data: `cst_bayes.domains.synthetic.piecewise_linear(T, seed=0)` "
+        f"Machine: {desc}; {pinned}. Data: "
+        "`cst_bayes.domains.synthetic.piecewise_linear(T, seed=0)` "
         f"(mean segment 150, noise 1); cst_bayes uses `piecewise_linear_config()` (gamma = 0, "
         f"linear basis in x, k = 150). Peer budget {args.budget:.0f} s per run; ruptures' "
         f"penalty is 3 log T (noise variance 1). JAX compilation excluded except where noted. "

@@ -32,7 +32,12 @@ _EXPORTS = {
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = sorted(_WHERE)
+__all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError",
+    "Demonstration", "DemonstrationError", "MergeConfig", "PluginError", "Segment",
+    "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior", "Skill",
+    "SkillChain", "SkillForest", "SkillTree", "build_tree", "load_abstraction", "load_model",
+    "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
+    "segment", "segment_many", "segmentation_log_map", "truncated_returns"]
 
 
 def __getattr__(name: str) -> Any:

@@ -33,17 +33,19 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError
 from cst_bayes.inference import exact, online
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import stacked_log_evidence, stacked_segment_stats
 from cst_bayes.inference.posterior import posterior_arrays
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
+from cst_bayes.precision import float64
 
 __all__ = ["pruning_gap", "segmentation_mass"]
 
 
+@float64
 def segmentation_mass(
     data: SegmentationData, model, p: float, segments: Sequence[tuple[int, int, int]],
     log_evidence: float | None = None,
@@ -87,6 +89,7 @@ def segmentation_mass(
     return float(np.exp(labelled)), float(np.exp(total - log_evidence))
 
 
+@float64
 def pruning_gap(
     data: SegmentationData, model, p: float, particles: Sequence[int],
     resample_ratio: float = 0.5, seeds: Sequence[int] = (0, 1, 2),
@@ -101,7 +104,7 @@ def pruning_gap(
         particles: the budgets ``N`` to try (each ``>= 2``).
         resample_ratio: ``M = max(1, round(resample_ratio * N))`` survivors per resampling.
         seeds: resampler seeds, one online run per (N, seed).
-        resampler: a name from :data:`cst_bayes.inference.resampling.RESAMPLERS`.
+        resampler: the name of an entry of the ``cst_bayes.resamplers`` group.
 
     Returns:
         One row per (N, seed): ``N``, ``M``, ``seed``, ``online_log_map``, ``exact_log_map``,

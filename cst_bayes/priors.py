@@ -1,4 +1,4 @@
-"""The noise prior of the segment models (the paper's footnote 4, read as a scaled inverse-chi^2)."""
+"""The noise prior of the segment models: footnote 4, read as a scaled inverse-chi^2."""
 
 from __future__ import annotations
 

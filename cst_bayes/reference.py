@@ -50,8 +50,9 @@ import numpyro.distributions as dist
 from numpyro.infer import MCMC, NUTS, DiscreteHMCGibbs
 from numpyro.infer.reparam import LocScaleReparam
 
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError
+from cst_bayes.inference.data import SegmentationData
+from cst_bayes.precision import float64
 
 __all__ = ["segmentation_model", "sample_posterior", "simulate_prior", "segment_model",
            "sample_segment_parameters", "draws"]
@@ -162,6 +163,7 @@ def _hyper(model) -> dict[str, float]:
     return {k: float(getattr(model, k)) for k in ("delta", "u", "v", "gamma")}
 
 
+@float64
 def sample_posterior(
     data: SegmentationData, model, p: float, max_segments: int = 3, num_warmup: int = 500,
     num_samples: int = 1000, num_chains: int = 2, seed: int = 0,
@@ -216,6 +218,7 @@ def draws(idata: az.InferenceData) -> dict[str, np.ndarray]:
             "labels": flat["labels"], "changepoints": cps}
 
 
+@float64
 def simulate_prior(
     key: jax.Array, phi: np.ndarray, model, p: float
 ) -> tuple[np.ndarray, list[tuple[int, int, int]], dict[str, Any]]:
@@ -266,6 +269,7 @@ def segment_model(phi: jnp.ndarray, targets: jnp.ndarray, delta: float, u: float
     numpyro.sample("targets", dist.Normal(phi @ w, jnp.sqrt(sigma2)).to_event(1), obs=targets)
 
 
+@float64
 def sample_segment_parameters(
     phi: np.ndarray, targets: np.ndarray, model, num_warmup: int = 500,
     num_samples: int = 2000, num_chains: int = 2, seed: int = 0,

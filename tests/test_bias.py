@@ -9,9 +9,10 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from cst_bayes import SegmentationData
-from cst_bayes.errors import ConfigError, PluginError
+from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.inference import online
-from cst_bayes.inference.bias import GaussianMixtureBias, with_bias
+from cst_bayes.inference.bias import GaussianMixtureBias
+from cst_bayes.inference.data import with_log_bias
 from cst_bayes.inference.result import decode
 from models.bayes_linear import BayesLinear
 
@@ -70,15 +71,18 @@ def _ramp(T, seed, delay=0):
     return data, (t - delay).astype(float)[:, None]
 
 
-def test_with_bias_replaces_log_bias_and_validates():
+def test_with_log_bias_replaces_log_bias_and_validates():
     data, states = _ramp(30, 0)
-    out = with_bias(data, jnp.arange(30.0))
+    out = with_log_bias(data, jnp.arange(30.0))
     assert np.asarray(out.log_bias).tolist() == list(range(30))
     assert out.phi is data.phi
-    with pytest.raises(PluginError, match="shape"):
-        with_bias(data, jnp.zeros(29))
-    with pytest.raises(PluginError, match="NaN"):
-        with_bias(data, jnp.full(30, jnp.nan))
+    assert with_log_bias(data, None) is data
+    with pytest.raises(DemonstrationError, match="shape"):
+        with_log_bias(data, jnp.zeros(29))
+    with pytest.raises(DemonstrationError, match="NaN"):
+        with_log_bias(data, jnp.full(30, jnp.nan))
+    with pytest.raises(DemonstrationError, match=r"\+inf at step 3"):
+        with_log_bias(data, jnp.zeros(30).at[3].set(jnp.inf))
 
 
 def test_bias_moves_changepoints_towards_the_first_chain():
@@ -97,9 +101,11 @@ def test_bias_moves_changepoints_towards_the_first_chain():
     for seed in range(1, 7):
         # the second demonstration starts 10 steps earlier: aligned in state, not in time
         second, states2 = _ramp(150, seed, delay=10)
-        plain = [s for s, _, _ in decode(online.online_map_segmentation(model, second, params, 0))][1:]
-        biased_data = with_bias(second, bias(states2))
-        biased = [s for s, _, _ in decode(online.online_map_segmentation(model, biased_data, params, 0))][1:]
+        plain = decode(online.online_map_segmentation(model, second, params, 0))
+        plain = [s for s, _, _ in plain][1:]
+        biased_data = with_log_bias(second, bias(states2))
+        biased = decode(online.online_map_segmentation(model, biased_data, params, 0))
+        biased = [s for s, _, _ in biased][1:]
         assert plain and biased
         before.append(distance(plain, states2))
         after.append(distance(biased, states2))

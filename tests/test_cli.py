@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cst_bayes import CSTConfig, cli
+from cst_bayes import CSTConfig, cli, output
 
 CONSOLE_SCRIPT = Path(sys.executable).with_name("cst-bayes")
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -179,9 +179,9 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path, monkeypatch):
     def boom(src, dst):
         raise OSError(28, "No space left on device", str(dst))
 
-    monkeypatch.setattr(cli.os, "replace", boom)
+    monkeypatch.setattr(output.os, "replace", boom)
     with pytest.raises(OSError):
-        cli.atomic_write(target, b"new")
+        output.atomic_write(target, b"new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json"]
     assert target.read_text() == "old"
 
@@ -195,27 +195,20 @@ def test_usage_errors_are_one_line(capsys):
     assert code == 0 and "segment" in out
 
 
-def test_extension_subcommands_register_and_stay_quiet(tmp_path, monkeypatch, capfd):
-    """A subcommand module found in EXTENSIONS is registered; its import-time banner (written
-    to file descriptor 1, as pybullet's is) never reaches stdout; its errors go through the
-    shared wrapper."""
-    (tmp_path / "cst_probe_cli.py").write_text(
-        "import os\n"
-        "from cst_bayes.errors import ConfigError\n"
-        "os.write(1, b'banner from C\\n')\n"
-        "def _run(args):\n"
-        "    raise ConfigError(f'probe: bad value {args.value!r}')\n"
-        "def register(subparsers):\n"
-        "    p = subparsers.add_parser('probe')\n"
-        "    p.add_argument('value')\n"
-        "    p.set_defaults(func=_run)\n"
-    )
-    monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(cli, "EXTENSIONS", ("cst_probe_cli", "cst_bayes.not_installed_cli"))
-    code = cli.main(["probe", "x"])
-    out, err = capfd.readouterr()
-    assert code == 2 and "banner" not in out
-    assert err.strip() == "cst-bayes: error: probe: bad value 'x'"
+def test_subcommands_are_entry_points(monkeypatch, capsys):
+    """The built-in subcommands are entries of ``cst_bayes.commands``; a broken command is a
+    one-line error naming it, not a traceback."""
+    from cst_bayes import plugins
+
+    assert {"segment", "tree", "red-room"} <= set(plugins.names(plugins.COMMANDS))
+
+    def broken(group, name, base=None, error=LookupError):
+        raise error(f"command plugin {name!r} of group {group!r} failed to load: boom")
+
+    monkeypatch.setattr(plugins, "load", broken)
+    assert cli.main(["--help"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "failed to load: boom" in err
 
 
 @pytest.mark.slow

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from scipy.special import logsumexp
 
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.diagnostics import pruning_gap, segmentation_mass
 from cst_bayes.errors import ConfigError
 from cst_bayes.inference import posterior as P
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.score import segmentation_log_map
 from models.bayes_linear import BayesLinear
 

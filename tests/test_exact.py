@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_t
 
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference import exact
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
 from cst_bayes.returns import truncated_returns
@@ -133,7 +133,8 @@ def test_motor_rule_forced_and_allowed():
         assert np.asarray(allowed)[s:e, q].all()
     want, want_segs = _brute_force(data, model, p)
     assert segs == want_segs
-    assert float(exact.exact_map_segmentation(model, data, p).log_map) == pytest.approx(want, abs=1e-9)
+    got = float(exact.exact_map_segmentation(model, data, p).log_map)
+    assert got == pytest.approx(want, abs=1e-9)
 
 
 def test_log_bias_moves_changepoints():
@@ -167,7 +168,8 @@ def test_padding_is_ignored():
     model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=1.0)
     short = SegmentationData(*(x[:9] for x in data))
     padded = data._replace(valid=jnp.arange(12) < 9)
-    a, b = exact.exact_map_segmentation(model, short, 0.2), exact.exact_map_segmentation(model, padded, 0.2)
+    a = exact.exact_map_segmentation(model, short, 0.2)
+    b = exact.exact_map_segmentation(model, padded, 0.2)
     assert decode(a) == decode(b)
     assert int(b.num_steps) == 9
     assert float(a.log_map) == pytest.approx(float(b.log_map), abs=1e-9)

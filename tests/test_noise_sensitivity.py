@@ -1,9 +1,9 @@
 """Paper Section 8: a small sigma2_v makes segmentation brittle (more segments), a huge one
 prefers a single constant-ish model that treats the data as noise."""
 
+from cst_bayes.domains.synthetic import point_robot, point_robot_config
 from cst_bayes.inference import exact
 from cst_bayes.inference.result import decode
-from cst_bayes.domains.synthetic import point_robot, point_robot_config
 
 
 def test_segment_count_moves_with_sigma2_v():

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 from matplotlib.colors import to_rgba
 
-from cst_bayes import SkillChain, synthetic
+from cst_bayes import SkillChain
+from cst_bayes.domains import synthetic
 from cst_bayes.errors import DemonstrationError
 from cst_bayes.plotting import abstraction_colors, plot_chain
 
@@ -36,7 +37,7 @@ def robot():
 
 def test_one_dashed_line_per_changepoint_in_each_panel(robot):
     demo, chain, config = robot
-    fig = chain.plot(demo)
+    fig = plot_chain(chain, demo)
     assert len(fig.axes) == 2
     for ax in fig.axes:
         assert _dashed(ax) == [cp - 0.5 for cp in chain.changepoints]

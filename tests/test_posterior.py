@@ -21,12 +21,13 @@ from _oracles import raw_segment_evidence
 from scipy import stats
 from scipy.special import logsumexp
 
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference import exact
 from cst_bayes.inference import posterior as P
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
+from cst_bayes.plotting import plot_posterior
 from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
 from models.bayes_linear import BayesLinear
 
@@ -361,7 +362,7 @@ def test_segmentation_posterior_api():
     lp = post.log_posterior(post.map_segments)
     assert lp == pytest.approx(post.map_log - post.log_evidence, abs=1e-9)
     assert isinstance(post.filtering(), pd.DataFrame)
-    fig = post.plot()
+    fig = plot_posterior(post)
     assert len(fig.axes) == 3
     frame = online_filter(data, model, 0.3, names=("flat", "slope"))
     np.testing.assert_allclose(frame["changepoint_prob"], post.filtering()["changepoint_prob"],

@@ -18,9 +18,9 @@ from scipy import stats
 from scipy.special import logsumexp
 
 from cst_bayes import reference as ref
-from cst_bayes.inference.data import SegmentationData
 from cst_bayes.errors import ConfigError
 from cst_bayes.inference import posterior as P
+from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import evidence_matrix
 from cst_bayes.returns import truncated_returns
 from models.bayes_linear import BayesLinear

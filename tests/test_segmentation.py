@@ -11,6 +11,7 @@ from cst_bayes import CSTConfig, SkillChain
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.inference.score import segmentation_log_map
 from cst_bayes.segmentation import segment, segment_many
+from cst_bayes.segmentation.pipeline import run_detector
 
 # Three regimes, each explained by a different abstraction (gamma = 0: the signal itself).
 TRUTH = [(0, 70, "on_x"), (70, 150, "on_z"), (150, 220, "flat")]
@@ -104,14 +105,12 @@ def test_streaming_with_progress_equals_batch():
 
 def test_streaming_many_chunks(monkeypatch):
     """Chunks of 64 steps (the last one padded) give the batch result."""
-    import cst_bayes.segmentation as seg_mod
-
     frame, config = _frame(4), _config()
     library, model = config.build_library(), config.build_model()
     data = library.prepare(config.demonstration(frame, "d"))
     seen = []
-    a = seg_mod.detect(model, data, config, "online", key=5, progress=seen.append, chunk=64)
-    b = seg_mod.detect(model, data, config, "online", key=5)
+    a = run_detector(model, data, config, "online", key=5, progress=seen.append, chunk=64)
+    b = run_detector(model, data, config, "online", key=5)
     assert seen == [64, 64, 64, 28]
     assert float(a.log_map) == float(b.log_map)
     np.testing.assert_array_equal(np.asarray(a.starts), np.asarray(b.starts))

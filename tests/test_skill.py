@@ -17,11 +17,12 @@ from sklearn.linear_model import Ridge
 from sklearn.metrics import r2_score
 from sklearn.model_selection import KFold, cross_val_score, train_test_split
 
-from cst_bayes import CSTConfig, MergeConfig, Segment, SkillChain, synthetic
+from cst_bayes import CSTConfig, MergeConfig, Segment, SkillChain
+from cst_bayes.domains import synthetic
 from cst_bayes.inference.evidence import segment_stats
 from cst_bayes.returns import truncated_returns
-from cst_bayes.trees.skill import POLICY_ALPHAS, Skill, policy_basis
 from cst_bayes.trees import SkillForest, merge_chain
+from cst_bayes.trees.skill import POLICY_ALPHAS, Skill, policy_basis
 
 ACTIONS = ("vx", "vy")
 INITIATION_RATE = 0.9

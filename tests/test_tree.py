@@ -375,7 +375,7 @@ def test_merge_errors_name_the_problem(rng):
         merge_chain(untyped, chain, Demonstration(demo.frame, name="d"), library, model)
     with pytest.raises(DemonstrationError, match="names repeat"):
         build_tree([demo, demo], None, config)
-    with pytest.raises(ConfigError, match="unknown test"):
+    with pytest.raises(PluginError, match="unknown overlap test plugin 'boxes'"):
         merge_chain(forest, chain, Demonstration(demo.frame, name="c"), library, model,
                     overlap="boxes")
 

@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from cst_bayes import MergeConfig, cli, synthetic
+from cst_bayes import MergeConfig, cli
+from cst_bayes.domains import synthetic
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -80,7 +81,7 @@ def _bad_merge(cfg, text):
         ("missing_out_dir", "does not exist"),
         ("same_stem", "repeat: ['run0']"),
         ("bad_action", "action column(s) ['speed'] missing"),
-        ("bad_overlap", "unknown test 'boxes'"),
+        ("bad_overlap", "[merge] overlap must be one of the installed"),
         ("bad_merge_key", "unknown key(s) ['sigma_v']"),
         ("missing_column", "door_dist"),
     ],

@@ -122,7 +122,8 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
     >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
     ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
-    >>> result = exact_map_segmentation(BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0), data, p=0.1)
+    >>> model = BayesLinear(delta=0.01, u=0.1, v=1.0, gamma=0.0)
+    >>> result = exact_map_segmentation(model, data, p=0.1)
     >>> decode(result)
     [(0, 5, 0), (5, 10, 0)]
     """

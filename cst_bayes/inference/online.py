@@ -34,9 +34,10 @@ switch is always a changepoint. Steps with ``valid[t] == False`` (the padding of
 :func:`~cst_bayes.inference.data.stack_padded`) leave the state unchanged.
 
 Two APIs share one step function: streaming (:func:`init`, :func:`step` on chunks,
-:func:`finalize`) and batch (:func:`online_map_segmentation`, :func:`online_map_segmentation_batch`); they give identical
-results. Functions take the model and :class:`OnlineParams` as static arguments of ``jit``:
-models are hashed by identity, so reuse one model object to reuse the compiled code.
+:func:`finalize`) and batch (:func:`online_map_segmentation`,
+:func:`online_map_segmentation_batch`); they give identical results. Functions take the model
+and :class:`OnlineParams` as static arguments of ``jit``: models are hashed by their
+hyperparameters, so equal models reuse the compiled code.
 
 Example: a signal whose mean jumps at step 30 (gamma = 0, a constant basis).
 
@@ -74,7 +75,7 @@ from cst_bayes.inference.score import log_survival
 from cst_bayes.precision import float64
 
 __all__ = [
-    "OnlineParams", "Particles", "MapMapFilterState", "OnlineState", "init", "step", "finalize",
+    "OnlineParams", "Particles", "MapFilterState", "OnlineState", "init", "step", "finalize",
     "online_map_segmentation", "online_map_segmentation_batch",
 ]
 

@@ -79,7 +79,8 @@ def segmentation_log_map(
     empty = any(e <= s for s, e, _ in segments)
     if starts[0] != 0 or ends[-1] != T or gaps or empty:
         raise SegmentationError(f"segments must tile [0, {T}) in order as (start, end, q) "
-                                f"with start < end and each end the next start; got {list(segments)}")
+                                f"with start < end and each end the next start; got "
+                                f"{list(segments)}")
     allowed = np.asarray(data.allowed)
     forced = np.flatnonzero(np.asarray(data.forced)[:T])
     if not set(forced.tolist()) <= set(starts):

@@ -4,8 +4,9 @@
 (same model, hyperparameters and conventions as the detectors; see that module for the
 equations): the log evidence, ``P(changepoint at t | data)``, the law of the number of segments,
 ``P(abstraction of the segment covering t | data)``, exact samples and the MAP segmentation, with
-``to_dataframe()``; its figure is :func:`cst_bayes.plotting.plot_posterior`. :func:`online_filter` streams the filtering distribution of
-the last changepoint (exactly, or with a particle filter).
+``to_dataframe()``; its figure is :func:`cst_bayes.plotting.plot_posterior`.
+:func:`online_filter` streams the filtering distribution of the last changepoint (exactly, or
+with a particle filter).
 
 Example: a mean jump at step 5 of a ten-step signal (``gamma = 0`` regresses the signal itself).
 

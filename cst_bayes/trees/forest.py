@@ -18,9 +18,8 @@ import pandas as pd
 
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import CSTError, DemonstrationError, SegmentationError
-from cst_bayes.segmentation.chain import stats_to_json
 from cst_bayes.trees.decision import MergeDecision
-from cst_bayes.trees.node import SegmentRef, SkillNode
+from cst_bayes.trees.node import SkillNode
 from cst_bayes.trees.skill import Skill
 from cst_bayes.trees.waits import ExcisedWait
 

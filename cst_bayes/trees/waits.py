@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from cst_bayes.segmentation.chain import Segment, SkillChain
 from cst_bayes.errors import ConfigError
+from cst_bayes.segmentation.chain import Segment, SkillChain
 
 __all__ = ["ExcisedWait", "state_movement", "is_wait", "excise_waits"]
 

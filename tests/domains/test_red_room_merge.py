@@ -18,8 +18,9 @@ import pytest
 from cst_bayes.domains.red_room import record_demonstrations
 from cst_bayes.domains.red_room.config import red_room_config
 from cst_bayes.domains.red_room.experiment import MERGE_PRIOR, PAPER_TABLE2
-from cst_bayes.trees.overlap import abstraction_states, bounding_box
 from cst_bayes.segmentation import segment
+from cst_bayes.trees.overlap import bounding_box
+from cst_bayes.trees.states import abstraction_states
 
 LETTERS = [letter for letter, _, _ in PAPER_TABLE2]
 

@@ -73,7 +73,8 @@ class FilterOutput(NamedTuple):
 
 
 @float64
-def filter_init(model, m: int, Q: int, capacity: int, key: jax.Array | None = None) -> ChangepointFilterState:
+def filter_init(model, m: int, Q: int, capacity: int, key: jax.Array | None = None
+                ) -> ChangepointFilterState:
     """Empty buffers of ``capacity`` slots (``T`` for the exact filter, ``N + 1`` for particles)."""
     stats = broadcast(model.init(m), (capacity, Q))
     return ChangepointFilterState(

@@ -56,11 +56,10 @@ Every step must be valid (no :func:`~cst_bayes.inference.data.stack_padded` padd
 from __future__ import annotations
 
 from functools import partial
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax.scipy.special import logsumexp
 
 from cst_bayes.inference.data import SegmentationData

@@ -70,7 +70,8 @@ def sample_segmentations(
         data: the demonstration's arrays.
         model: the segment model.
         p: ``1/k``.
-        log_backward: ``(T + 1,)`` backward messages from :func:`~cst_bayes.inference.posterior.forward_backward.backward`.
+        log_backward: ``(T + 1,)`` backward messages from
+            :func:`~cst_bayes.inference.posterior.forward_backward.backward`.
         num_samples: the number of draws.
 
     Returns:

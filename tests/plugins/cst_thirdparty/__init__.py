@@ -1,12 +1,14 @@
 """A third-party plugin package, as someone outside the project would write it.
 
 It is not installed: the test puts ``tests/plugins`` on ``sys.path``, where the
-``cst_thirdparty-0.1.dist-info/entry_points.txt`` registers both classes.
+``cst_thirdparty-0.1.dist-info/entry_points.txt`` registers one entry in every group:
+an abstraction, a segment model, a resampler, an overlap test and a command.
 """
 
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from cst_bayes import Abstraction, ConfigError, SegmentModel
 
@@ -71,3 +73,25 @@ class KnownNoiseRegression(SegmentModel):
 
     def log_evidence_separate(self, a, b, n_a, n_b):
         return self.log_evidence(a, n_a) + self.log_evidence(b, n_b)
+
+
+TRACES = {"keep_heaviest": 0, "centroids_near": 0}
+"""How often each function below ran (a resampler runs once per trace, under ``jit``)."""
+
+
+def keep_heaviest(key, log_weights, alive, M):
+    """A deterministic resampler (``cst_bayes.resamplers``): keep the ``M`` heaviest particles."""
+    TRACES["keep_heaviest"] += 1
+    lw = jnp.where(alive, log_weights, -jnp.inf)
+    order = jnp.argsort(-lw)
+    keep = jnp.zeros(lw.shape, bool).at[order[:M]].set(True) & alive
+    return jnp.where(jnp.sum(alive) <= M, alive, keep)
+
+
+def centroids_near(states_a, states_b, radius=0.5):
+    """An overlap test (``cst_bayes.overlap_tests``): the centroids are within ``radius``."""
+    TRACES["centroids_near"] += 1
+    a, b = np.asarray(states_a, float), np.asarray(states_b, float)
+    if len(a) == 0 or len(b) == 0:
+        return False
+    return bool(np.linalg.norm(a.mean(axis=0) - b.mean(axis=0)) <= radius)

@@ -1,0 +1,28 @@
+"""A third-party ``cst-bayes`` subcommand (``cst_bayes.commands``): ``cst-bayes describe``.
+
+It prints a banner on import, as a C extension would (pybullet does): ``cst-bayes`` keeps it off
+stdout, so the JSON this command prints stays clean.
+"""
+
+import json
+import os
+
+os.write(1, b"banner from a C extension\n")
+
+
+def _describe(args):
+    from cst_bayes import CSTConfig, plugins
+    from cst_bayes.errors import ConfigError
+
+    config = CSTConfig.from_toml(args.config)
+    if args.group not in plugins.GROUPS:
+        raise ConfigError(f"--group must be one of {list(plugins.GROUPS)}, got {args.group!r}")
+    print(json.dumps({"abstractions": [a["name"] for a in config.abstractions],
+                      "installed": plugins.names(args.group)}))
+
+
+def register(subparsers):
+    p = subparsers.add_parser("describe", help="list a config's abstractions and a plugin group")
+    p.add_argument("config")
+    p.add_argument("--group", default="cst_bayes.abstractions")
+    p.set_defaults(func=_describe)
