@@ -2,8 +2,8 @@
 
 One run, one machine, one seeded data set per size
 (``cst_bayes.domains.synthetic.piecewise_linear``: a signal regressed on a covariate with
-coefficients that jump at geometric times, mean segment 150, noise 1). Every time sits beside its F1 score (a detected changepoint matches a true one
-within 5 steps, one-to-one). Rows:
+coefficients that jump at geometric times, mean segment 150, noise 1). Every time sits beside
+its F1 score (a detected changepoint matches a true one within 5 steps, one-to-one). Rows:
 
 * cst_bayes online (N = 120, M = 60) at T = 10^3, 10^4, 10^5, with its time per step;
 * cst_bayes exact Viterbi, where it is predicted to finish within a minute (O(T^2));
