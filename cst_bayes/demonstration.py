@@ -98,12 +98,6 @@ class Demonstration:
         return np.stack([_numeric(self.frame, c, self.name) for c in columns], axis=1)
 
     @classmethod
-    def from_dataframe(
-        cls, frame: pd.DataFrame, reward: str = "reward", motor: str | None = None, name=None
-    ) -> Demonstration:
-        return cls(frame, reward=reward, motor=motor, name=name or "demonstration")
-
-    @classmethod
     def from_csv(
         cls, path: str | Path, reward: str = "reward", motor: str | None = None
     ) -> Demonstration:

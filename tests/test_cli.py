@@ -241,7 +241,7 @@ def test_console_script_entry_point(inputs):
 
 @pytest.mark.slow
 def test_demo_writes_chain_plot_and_report(tmp_path, capsys):
-    from cst_bayes import demo
+    from cst_bayes.cli import demo
 
     assert demo.main(["--example", "figure5", "--out", str(tmp_path / "out"), "--seed", "0"]) == 0
     stdout = capsys.readouterr().out

@@ -296,6 +296,7 @@ def test_segment_many_sharded_over_four_devices():
         sys_path.insert(0, "tests")
         from test_online import switching_data
         from cst_bayes.inference import online
+        from cst_bayes.inference.data import stack_padded
         from cst_bayes.inference.result import decode, unstack
         from models.bayes_linear import BayesLinear
         model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)

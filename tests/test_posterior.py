@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
-from _oracles import raw_segment_evidence
+from _oracles import binomial_band, raw_segment_evidence
 from scipy import stats
 from scipy.special import logsumexp
 
@@ -32,24 +32,6 @@ from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filte
 from models.bayes_linear import BayesLinear
 
 FIXTURE = Path(__file__).parent / "fixtures" / "hildensia_changepoint.npz"
-
-
-def _binomial_band(prob, n: int, k: float):
-    """Acceptance band ``[lo, hi]`` (counts) for ``X ~ Binomial(n, prob)`` and its exact
-    false-alarm probability ``P(X < lo) + P(X > hi)``.
-
-    The band is ``n * prob +- k`` binomial standard errors, widened on a side only where that
-    side's exact tail exceeds the normal one, ``Phi(-k)``, up to the exact binomial quantile:
-    so the normal claim ``2 Phi(-k)`` holds for every check, including cells with an expected
-    count of a few draws, where ``k`` standard errors are less than one draw.
-    """
-    prob = np.clip(np.asarray(prob, float), 0.0, 1.0)
-    half = k * np.sqrt(prob * (1 - prob) / n) * n
-    side = stats.norm.sf(k)
-    lo = np.maximum(np.minimum(np.ceil(n * prob - half - 1e-9),
-                               stats.binom.ppf(side, n, prob)), 0.0)
-    hi = np.maximum(np.floor(n * prob + half + 1e-9), stats.binom.isf(side, n, prob))
-    return lo, hi, stats.binom.cdf(lo - 1, n, prob) + stats.binom.sf(hi, n, prob)
 
 
 def _small_problem(T: int, seed: int, motor: bool = True):
@@ -185,7 +167,7 @@ def test_map_equals_exact_viterbi():
 
 
 # False alarms of test_samples_follow_the_exact_marginals (S = 4000 exact draws, 31 binomial
-# checks; exact binomial tails under the test's own null, computed with _binomial_band):
+# checks; exact binomial tails under the test's own null, computed with binomial_band):
 #   check                        tolerance                                 per-check rate
 #   changepoint freq, 8 free t   4.5 SE, heavy side +1..2 draws (binomial)   5.4e-6 .. 6.5e-6
 #   label freq, 9 free t         4.5 SE, heavy side +1..2 draws (binomial)   5.3e-6 .. 6.3e-6
@@ -219,7 +201,7 @@ def test_samples_follow_the_exact_marginals():
     rates = []
 
     def check(hits, prob):
-        lo, hi, rate = _binomial_band(prob, S, 4.5)
+        lo, hi, rate = binomial_band(prob, S, 4.5)
         rates.append(rate)
         assert np.all((hits >= lo) & (hits <= hi)), (hits, lo, hi, prob)
 

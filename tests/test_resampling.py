@@ -3,7 +3,7 @@
 Frequencies are checked over R = 20,000 independent keys (one ``vmap``-ped call). A particle
 kept with probability ``pi`` is kept ``X ~ Binomial(R, pi)`` times; the band is 5 standard
 errors ``sqrt(R pi (1 - pi))``, widened on a side only where that side's exact binomial tail
-exceeds the normal ``Phi(-5) = 2.9e-7`` (``_binomial_band``), so every check's false-alarm rate
+exceeds the normal ``Phi(-5) = 2.9e-7`` (``binomial_band``), so every check's false-alarm rate
 is at most ``2 Phi(-5) = 5.7e-7``. Exact binomial tails under each test's own null (computed by
 the tests, which assert the totals below):
 
@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy import stats
+from _oracles import binomial_band
 
 from cst_bayes import CSTConfig, plugins
 from cst_bayes.errors import ConfigError, PluginError
@@ -47,27 +47,9 @@ R = 20_000
 K_SE = 5.0  # standard errors per frequency check: two-sided normal rate 2 Phi(-5) = 5.7e-7
 
 
-def _binomial_band(prob, n, k=K_SE):
-    """Acceptance band ``[lo, hi]`` (counts) for ``X ~ Binomial(n, prob)`` and its exact
-    false-alarm probability ``P(X < lo) + P(X > hi)``.
-
-    ``n * prob +- k`` standard errors, widened on a side only where that side's exact binomial
-    tail exceeds the normal ``Phi(-k)``, to the binomial quantile: where ``k`` standard errors
-    are a few draws (``n * prob`` of order 1) the normal band fails a correct resampler far more
-    often than ``2 Phi(-k)``.
-    """
-    prob = np.clip(np.asarray(prob, float), 0.0, 1.0)
-    half = k * np.sqrt(prob * (1 - prob) / n) * n
-    side = stats.norm.sf(k)
-    lo = np.maximum(np.minimum(np.ceil(n * prob - half - 1e-9),
-                               stats.binom.ppf(side, n, prob)), 0.0)
-    hi = np.maximum(np.floor(n * prob + half + 1e-9), stats.binom.isf(side, n, prob))
-    return lo, hi, stats.binom.cdf(lo - 1, n, prob) + stats.binom.sf(hi, n, prob)
-
-
 def _check_frequencies(keep, pi):
     """Every column's hit count inside its band; returns the per-check false-alarm rates."""
-    lo, hi, rate = _binomial_band(pi, keep.shape[0])
+    lo, hi, rate = binomial_band(pi, keep.shape[0], K_SE)
     hits = keep.sum(axis=0)
     assert np.all((hits >= lo) & (hits <= hi)), (hits, lo, hi, pi)
     return rate

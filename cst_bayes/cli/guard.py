@@ -16,7 +16,8 @@ from collections.abc import Callable
 
 from cst_bayes.errors import CSTError
 
-__all__ = ["EXIT_BAD_INPUT", "PROG", "ArgumentParser", "one_line", "run_guarded"]
+__all__ = ["EXIT_BAD_INPUT", "PROG", "ArgumentParser", "add_detector_options", "one_line",
+           "run_guarded"]
 
 PROG = "cst-bayes"
 EXIT_BAD_INPUT = 2
@@ -27,6 +28,22 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str):  # noqa: D401 - argparse's signature
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def add_detector_options(parser: argparse.ArgumentParser) -> None:
+    """The options every segmenting subcommand shares: ``--config``, ``--method``, ``--seed``,
+    ``--plot`` and ``--quiet``."""
+    parser.add_argument("--config", required=True, metavar="CFG.toml",
+                        help="the TOML configuration")
+    parser.add_argument("--method", choices=("online", "exact"), default="online",
+                        help="online particle filter (Figure 4, default) or exact offline "
+                             "Viterbi")
+    parser.add_argument("--seed", type=int,
+                        help="seed of the online detector (default: [cst] seed)")
+    parser.add_argument("--plot", metavar="OUT.png",
+                        help="also write the figure (.png, .pdf, .svg)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar and no summary on success")
 
 
 def one_line(exc: BaseException) -> str:

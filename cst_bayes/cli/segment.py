@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cst_bayes.cli.guard import add_detector_options
+
 __all__ = ["register", "PROGRESS_MIN_STEPS"]
 
 PROGRESS_MIN_STEPS = 1000
@@ -80,12 +82,7 @@ def register(subparsers) -> None:
         description="Segment a demonstration (CSV, one row per step) into a chain of skills "
                     "by MAP changepoint detection over the config's abstractions.")
     p.add_argument("demo", metavar="DEMO.csv", help="the demonstration (header row required)")
-    p.add_argument("--config", required=True, metavar="CFG.toml", help="the TOML configuration")
-    p.add_argument("--method", choices=("online", "exact"), default="online",
-                   help="online particle filter (Figure 4, default) or exact offline Viterbi")
     p.add_argument("--out", metavar="OUT.json",
                    help="write the chain as JSON here (default: print it to stdout)")
-    p.add_argument("--plot", metavar="OUT.png", help="write the chain plot (.png, .pdf, .svg)")
-    p.add_argument("--seed", type=int, help="seed of the online detector (default: [cst] seed)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_detector_options(p)
     p.set_defaults(func=_segment)

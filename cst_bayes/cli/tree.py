@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from cst_bayes.cli.guard import add_detector_options
 from cst_bayes.errors import ConfigError, DemonstrationError
 
 __all__ = ["register"]
@@ -116,14 +117,8 @@ def register(subparsers) -> None:
                     "config's [merge] table.")
     p.add_argument("demos", nargs="+", metavar="DEMO.csv",
                    help="the demonstrations, merged in this order")
-    p.add_argument("--config", required=True, metavar="CFG.toml", help="the TOML configuration")
     p.add_argument("--out", required=True, metavar="TREE.json", help="write the forest here")
-    p.add_argument("--plot", metavar="TREE.png",
-                   help="write the tree figure (.png, .pdf, .svg)")
-    p.add_argument("--method", choices=("online", "exact"), default="online",
-                   help="segmentation detector: online particle filter (default) or exact")
-    p.add_argument("--seed", type=int, help="seed of the online detector (default: [cst] seed)")
+    add_detector_options(p)
     p.add_argument("--actions", metavar="COL[,COL...]",
                    help="action columns for the skills' ridge policies (default: none)")
-    p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=_tree)
