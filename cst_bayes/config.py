@@ -48,10 +48,26 @@ _MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_w
                       "policy_order", "policy_folds")
 
 
-def _int(table: str, key: str, value: Any, lo: int) -> int:
+def _int(table: str, key: str, value: Any, lo: int, hi: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < lo:
         raise ConfigError(f"[{table}] {key} must be an integer >= {lo}, got {value!r}")
+    if hi is not None and value > hi:
+        raise ConfigError(f"[{table}] {key} must be an integer <= {hi}, got {value!r}")
     return value
+
+
+def _table(name: str, value: Any) -> dict[str, Any]:
+    """A TOML table (``[name]``) as a dict; anything else is a ConfigError naming it."""
+    if not isinstance(value, dict):
+        raise ConfigError(f"[{name}] must be a table of key = value pairs, got "
+                          f"{type(value).__name__} {value!r}")
+    return dict(value)
+
+
+MAX_PARTICLES = 100_000
+"""The largest ``max_particles`` a config accepts: every slot carries a statistics pytree."""
+MAX_SEED = 2**63 - 1
+"""The largest seed (JAX PRNG seeds are 64-bit integers)."""
 
 
 def _registered(table: str, key: str, value: Any, group: str) -> str:
@@ -123,7 +139,7 @@ class MergeConfig:
 
     @classmethod
     def from_dict(cls, table: dict[str, Any]) -> MergeConfig:
-        table = dict(table)
+        table = _table("merge", table)
         engine = {k: table.pop(k) for k in _MERGE_ENGINE_KEYS if k in table}
         kw: dict[str, Any] = {}
         if "order" in engine:
@@ -199,7 +215,7 @@ class CSTConfig:
 
     def __post_init__(self) -> None:
         _float("cst", "expected_length", self.expected_length, 1.0, inclusive=True)
-        _int("cst", "max_particles", self.max_particles, 2)
+        _int("cst", "max_particles", self.max_particles, 2, MAX_PARTICLES)
         _int("cst", "resample_to", self.resample_to, 1)
         if self.resample_to >= self.max_particles:
             raise ConfigError(
@@ -207,10 +223,10 @@ class CSTConfig:
                 f"({self.max_particles})"
             )
         _registered("cst", "resampler", self.resampler, plugins.RESAMPLERS)
-        _int("cst", "seed", self.seed, 0)
+        _int("cst", "seed", self.seed, 0, MAX_SEED)
         object.__setattr__(self, "abstractions", tuple(dict(a) for a in self.abstractions))
         acts = self.action_columns
-        if isinstance(acts, str) or not all(isinstance(a, str) for a in acts):
+        if not isinstance(acts, list | tuple) or not all(isinstance(a, str) for a in acts):
             raise ConfigError(f"[columns] actions must be a list of column names, got {acts!r}")
         object.__setattr__(self, "action_columns", tuple(acts))
         self.build_model()  # validates the model options now, not at first use
@@ -225,11 +241,11 @@ class CSTConfig:
         unknown = sorted(set(data) - set(top))
         if unknown:
             raise ConfigError(f"unknown top-level table(s) {unknown}; valid: {list(top)}")
-        cst = dict(data.get("cst", {}))
+        cst = _table("cst", data.get("cst", {}))
         kw: dict[str, Any] = {k: cst.pop(k) for k in _ENGINE_KEYS if k in cst}
         if cst:
             kw["model_options"] = cst
-        cols = dict(data.get("columns", {}))
+        cols = _table("columns", data.get("columns", {}))
         bad = sorted(set(cols) - {"reward", "motor", "actions"})
         if bad:
             raise ConfigError(

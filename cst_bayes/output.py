@@ -29,6 +29,8 @@ def check_output_path(path: str | Path, suffixes: Sequence[str] | None = None) -
     Raises:
         ConfigError: naming the path and the problem.
     """
+    if "\x00" in str(path):
+        raise ConfigError(f"output {str(path)!r}: a file name cannot contain a NUL byte")
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():

@@ -158,6 +158,13 @@ def chain_from_result(
         )
         for (s, e, q), st, ms in zip(segs, stats, merge_stats, strict=True)
     )
+    bad = [seg for seg in segments if not np.isfinite(seg.log_evidence)]
+    if bad:
+        raise CSTError(
+            f"{demo_name or 'demonstration'}: segment [{bad[0].start}, {bad[0].end}) has log "
+            f"evidence {bad[0].log_evidence} (a numerical failure); check the noise prior "
+            "(sigma2_v, beta_v or u, v far from the scale of the returns) and delta"
+        )
     return SkillChain(segments, log_map, method,
                       config=None if config is None else config.to_dict(), demo=demo_name)
 

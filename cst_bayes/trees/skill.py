@@ -93,16 +93,18 @@ def fit_policy(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed:
                alphas: Sequence[float] = POLICY_ALPHAS) -> RidgeCV | None:
     """Ridge regression of the actions on the features, ``lambda`` by ``folds``-fold CV.
 
-    Returns None when there are fewer than 3 samples (no cross-validation possible); with
-    fewer samples than ``folds`` it uses one fold per sample.
+    Every validation fold holds at least two samples (the R^2 score that chooses ``lambda`` is
+    undefined on one), so at most ``n // 2`` folds are used; with fewer than 4 samples no
+    cross-validation is possible and the result is None.
     """
     n = len(features)
-    if n < 3:
+    splits = min(int(folds), n // 2)
+    if splits < 2:
         return None
     from sklearn.linear_model import RidgeCV
     from sklearn.model_selection import KFold
 
-    cv = KFold(n_splits=min(int(folds), n), shuffle=True, random_state=seed)
+    cv = KFold(n_splits=splits, shuffle=True, random_state=seed)
     return RidgeCV(alphas=tuple(alphas), cv=cv).fit(features, actions)
 
 
