@@ -1,12 +1,15 @@
-"""Range declaration and [0, 1] scaling shared by the bounded bases (Fourier, polynomial)."""
+"""Range declaration, [0, 1] scaling, exponent vectors and the common base class
+(:class:`ScaledBasis`) shared by the bounded bases (Fourier, polynomial)."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import jax.numpy as jnp
 import numpy as np
 
+from cst_bayes.abstraction import Abstraction
 from cst_bayes.errors import ConfigError, DemonstrationError
 
 
@@ -70,3 +73,83 @@ def scale_unit(states: jnp.ndarray, ranges, clip: bool) -> jnp.ndarray:
     hi = jnp.asarray([r[1] for r in ranges])
     x = (states - lo) / (hi - lo)
     return jnp.clip(x, 0.0, 1.0) if clip else x
+
+
+def exponents(order: int, dim: int, total_degree: bool = False) -> np.ndarray:
+    """Every exponent vector in ``{0, ..., order}^dim`` as a ``(count, dim)`` float array.
+
+    Args:
+        order: the largest exponent of any variable (>= 0).
+        dim: the number of variables.
+        total_degree: keep only vectors whose sum is at most ``order``, sorted by total degree
+            and then lexicographically (the polynomial basis); otherwise all of them in
+            ``itertools.product`` order (the full Fourier basis).
+
+    >>> exponents(1, 2).tolist()
+    [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]]
+    >>> exponents(1, 2, total_degree=True).tolist()
+    [[0.0, 0.0], [0.0, 1.0], [1.0, 0.0]]
+    """
+    vectors = list(itertools.product(range(order + 1), repeat=dim))
+    if total_degree:
+        vectors = sorted((c for c in vectors if sum(c) <= order), key=lambda c: (sum(c), c))
+    return np.array(vectors, dtype=float).reshape(-1, dim)
+
+
+class ScaledBasis(Abstraction):
+    """Common part of the bounded bases: ``order``, ``ranges`` and ``clip``, validated.
+
+    Subclasses keep their own ``__init__`` (its signature is the plugin's option list, see
+    :meth:`Abstraction.option_names`) and call :meth:`_init_scaled` from it.
+
+    Attributes:
+        order: the basis order (>= 0).
+        ranges: one ``(lo, hi)`` per column, or None (only when ranges are optional).
+        clip: clip values outside their range instead of raising.
+    """
+
+    order: int
+    ranges: tuple[tuple[float, float], ...] | None
+    clip: bool
+
+    def _init_scaled(
+        self,
+        name: str,
+        columns: Sequence[str],
+        motor: str | None,
+        order: int,
+        ranges: Sequence[Sequence[float]] | None,
+        clip: bool,
+        ranges_optional: bool = False,
+    ) -> None:
+        """Validate and store the base keys, ``order``, ``ranges`` and ``clip``.
+
+        Args:
+            name: abstraction name.
+            columns: the state variables it reads.
+            motor: the motor mode it belongs to, or None.
+            order: the basis order.
+            ranges: one ``[lo, hi]`` per column, or None when ``ranges_optional``.
+            clip: clip values outside their range instead of raising (needs ``ranges``).
+            ranges_optional: whether ``ranges`` may be None (raw values are then used).
+
+        Raises:
+            ConfigError: naming the abstraction and the key.
+        """
+        super().__init__(name, columns, motor)
+        if ranges_optional and clip and ranges is None:
+            raise ConfigError(f"abstraction {name!r}: 'clip' needs 'ranges'")
+        self.order = parse_order(name, order)
+        if ranges_optional and ranges is None:
+            self.ranges = None
+        else:
+            self.ranges = parse_ranges(name, self.columns, ranges)
+        self.clip = parse_clip(name, clip)
+
+    def check_states(self, states: np.ndarray) -> None:
+        if self.ranges is not None:
+            check_in_range(self.name, self.columns, self.ranges, states, self.clip)
+
+    def scaled(self, states: jnp.ndarray) -> jnp.ndarray:
+        """``states`` scaled to [0, 1] by ``ranges`` (unchanged when there are none)."""
+        return states if self.ranges is None else scale_unit(states, self.ranges, self.clip)

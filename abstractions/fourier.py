@@ -2,23 +2,14 @@
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import jax.numpy as jnp
-import numpy as np
 
-from abstractions._scaling import (
-    check_in_range,
-    parse_clip,
-    parse_order,
-    parse_ranges,
-    scale_unit,
-)
-from cst_bayes.abstraction import Abstraction
+from abstractions._scaling import ScaledBasis, exponents
 
 
-class Fourier(Abstraction):
+class Fourier(ScaledBasis):
     """Full Fourier basis of order ``n`` over ``d`` variables: ``cos(pi c . x)``.
 
     Every coefficient vector ``c`` in ``{0, ..., n}^d`` gives one feature, so
@@ -48,21 +39,13 @@ class Fourier(Abstraction):
         ranges: Sequence[Sequence[float]] | None = None,
         clip: bool = False,
     ) -> None:
-        super().__init__(name, columns, motor)
-        self.order = parse_order(name, order)
-        self.ranges = parse_ranges(name, self.columns, ranges)
-        self.clip = parse_clip(name, clip)
-        self._coeffs = np.array(
-            list(itertools.product(range(order + 1), repeat=len(self.columns))), dtype=float
-        ).reshape(-1, len(self.columns))
+        self._init_scaled(name, columns, motor, order, ranges, clip)
+        self._coeffs = exponents(self.order, len(self.columns))
 
     @property
     def num_features(self) -> int:
         return (self.order + 1) ** len(self.columns)
 
-    def check_states(self, states: np.ndarray) -> None:
-        check_in_range(self.name, self.columns, self.ranges, states, self.clip)
-
     def features(self, states: jnp.ndarray) -> jnp.ndarray:
-        x = scale_unit(states, self.ranges, self.clip)
+        x = self.scaled(states)
         return jnp.cos(jnp.pi * x @ jnp.asarray(self._coeffs).T)

@@ -2,24 +2,14 @@
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import jax.numpy as jnp
-import numpy as np
 
-from abstractions._scaling import (
-    check_in_range,
-    parse_clip,
-    parse_order,
-    parse_ranges,
-    scale_unit,
-)
-from cst_bayes.abstraction import Abstraction
-from cst_bayes.errors import ConfigError
+from abstractions._scaling import ScaledBasis, exponents
 
 
-class Polynomial(Abstraction):
+class Polynomial(ScaledBasis):
     """Monomials ``prod_j x_j^(c_j)`` with ``sum_j c_j <= order``.
 
     With ``ranges`` each variable is first scaled to [0, 1] (recommended: raw values such as
@@ -48,26 +38,14 @@ class Polynomial(Abstraction):
         ranges: Sequence[Sequence[float]] | None = None,
         clip: bool = False,
     ) -> None:
-        super().__init__(name, columns, motor)
-        if clip and ranges is None:
-            raise ConfigError(f"abstraction {name!r}: 'clip' needs 'ranges'")
-        self.order = parse_order(name, order)
-        self.ranges = None if ranges is None else parse_ranges(name, self.columns, ranges)
-        self.clip = parse_clip(name, clip)
-        d = len(self.columns)
-        powers = [c for c in itertools.product(range(order + 1), repeat=d) if sum(c) <= order]
-        powers.sort(key=lambda c: (sum(c), c))
-        self._powers = np.array(powers, dtype=float).reshape(-1, d)
+        self._init_scaled(name, columns, motor, order, ranges, clip, ranges_optional=True)
+        self._powers = exponents(self.order, len(self.columns), total_degree=True)
 
     @property
     def num_features(self) -> int:
         return len(self._powers)
 
-    def check_states(self, states: np.ndarray) -> None:
-        if self.ranges is not None:
-            check_in_range(self.name, self.columns, self.ranges, states, self.clip)
-
     def features(self, states: jnp.ndarray) -> jnp.ndarray:
-        x = states if self.ranges is None else scale_unit(states, self.ranges, self.clip)
+        x = self.scaled(states)
         powers = jnp.asarray(self._powers)
         return jnp.prod(x[:, None, :] ** powers[None, :, :], axis=-1)

@@ -35,6 +35,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
+import jax.scipy.linalg as jsl
 import jax.scipy.special as jsp
 import numpy as np
 
@@ -217,9 +218,9 @@ class BayesLinear(SegmentModel):
     def merge(self, a: BayesLinearStats, b: BayesLinearStats) -> BayesLinearStats:
         """Summed statistics of two segments (Section 4); ``P`` and ``logdet`` refactorised."""
         A = a.A + b.A
-        M = A + self.delta * jnp.eye(A.shape[-1])
-        L = jnp.linalg.cholesky(M)
-        P = jnp.linalg.inv(M)
+        eye = jnp.eye(A.shape[-1])
+        L = jnp.linalg.cholesky(A + self.delta * eye)  # one factorisation gives P and logdet
+        P = jsl.cho_solve((L, True), eye)
         zero = jnp.zeros_like(a.tr1)
         return BayesLinearStats(
             A=A,
