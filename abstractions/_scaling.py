@@ -13,6 +13,10 @@ from cst_bayes.abstraction import Abstraction
 from cst_bayes.errors import ConfigError, DemonstrationError
 
 
+MAX_EXPONENT_VECTORS = 2**16
+"""The most exponent vectors ``(order + 1)^d`` a bounded basis enumerates."""
+
+
 def parse_order(name: str, order) -> int:
     """Validate a basis order: an integer >= 0."""
     if isinstance(order, bool) or not isinstance(order, int) or order < 0:
@@ -29,7 +33,7 @@ def parse_clip(name: str, clip) -> bool:
 
 def parse_ranges(name: str, columns: Sequence[str], ranges) -> tuple[tuple[float, float], ...]:
     """Validate ``ranges``: one finite ``[lo, hi]`` with ``lo < hi`` per column."""
-    if ranges is None or isinstance(ranges, str | bytes) or len(ranges) != len(columns):
+    if not isinstance(ranges, list | tuple) or len(ranges) != len(columns):
         raise ConfigError(
             f"abstraction {name!r}: 'ranges' must give one [lo, hi] per column "
             f"({len(columns)} columns: {list(columns)}), got {ranges!r}"
@@ -42,7 +46,7 @@ def parse_ranges(name: str, columns: Sequence[str], ranges) -> tuple[tuple[float
             raise ConfigError(
                 f"abstraction {name!r}: range of column {col!r} must be [lo, hi], got {r!r}"
             ) from None
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi and np.isfinite(hi - lo)):
             raise ConfigError(
                 f"abstraction {name!r}: range of column {col!r} must be finite with lo < hi, "
                 f"got {[lo, hi]}"
@@ -137,9 +141,16 @@ class ScaledBasis(Abstraction):
             ConfigError: naming the abstraction and the key.
         """
         super().__init__(name, columns, motor)
+        if not self.columns:
+            raise ConfigError(f"abstraction {name!r}: 'columns' must name at least one column "
+                              "(a basis without state variables is the 'constant' basis)")
         if ranges_optional and clip and ranges is None:
             raise ConfigError(f"abstraction {name!r}: 'clip' needs 'ranges'")
         self.order = parse_order(name, order)
+        if (self.order + 1) ** len(self.columns) > MAX_EXPONENT_VECTORS:
+            raise ConfigError(f"abstraction {name!r}: order {self.order} over "
+                              f"{len(self.columns)} column(s) gives more than "
+                              f"{MAX_EXPONENT_VECTORS:,} basis functions; lower 'order'")
         if ranges_optional and ranges is None:
             self.ranges = None
         else:

@@ -25,6 +25,8 @@ if TYPE_CHECKING:
 __all__ = ["Abstraction", "AbstractionLibrary", "SegmentationData", "load_abstraction"]
 
 _BASE_KEYS = ("name", "columns", "motor")
+MAX_FEATURES = 1024
+"""The most basis functions an abstraction may have in a library."""
 
 
 class Abstraction:
@@ -174,6 +176,13 @@ class AbstractionLibrary:
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ConfigError(f"abstraction names must be unique; duplicated: {dupes}")
+        big = [a for a in self.abstractions if a.num_features > MAX_FEATURES]
+        if big:
+            raise ConfigError(
+                f"abstraction {big[0].name!r} has {big[0].num_features} basis functions, more "
+                f"than {MAX_FEATURES} (every segment's statistics hold m x m matrices); lower "
+                "its 'order' (or the [merge] order)"
+            )
 
     def __len__(self) -> int:
         return len(self.abstractions)

@@ -109,6 +109,11 @@ class Demonstration:
             frame = pd.read_csv(path)
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
             raise DemonstrationError(f"{path}: malformed CSV: {exc}".splitlines()[0]) from exc
+        if not isinstance(frame.index, pd.RangeIndex):  # pandas made the first column the index
+            raise DemonstrationError(
+                f"{path}: the data rows have more fields than the header's {len(frame.columns)} "
+                "names; fix the header or the rows"
+            )
         return cls(frame, reward=reward, motor=motor, name=path.stem)
 
     def to_dataframe(self) -> pd.DataFrame:
