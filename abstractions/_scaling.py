@@ -12,7 +12,6 @@ import numpy as np
 from cst_bayes.abstraction import Abstraction
 from cst_bayes.errors import ConfigError, DemonstrationError
 
-
 MAX_EXPONENT_VECTORS = 2**16
 """The most exponent vectors ``(order + 1)^d`` a bounded basis enumerates."""
 
