@@ -43,9 +43,9 @@ def register(subparsers) -> None:
     p.add_argument("--demos", type=int, default=5, help="number of demonstrations (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of learning and demonstrations")
     p.add_argument("--out", default="out", help="output directory (default out/)")
-    p.add_argument("--replay-trials", type=int, default=10,
+    p.add_argument("--replay-trials", type=int, default=20,
                    help="replays of each skill and of the whole chain from perturbed starts, "
-                        "per policy kind (default 10; 0 skips the replay)")
+                        "per policy kind (default 20; 0 skips the replay)")
     p.add_argument("--render", action="store_true", help="also render the room (TinyRenderer)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=_run)

@@ -46,7 +46,8 @@ def test_experiment_writes_its_outputs(tmp_path, monkeypatch):
         return figure15[-1]
 
     monkeypatch.setattr(experiment, "_figure15", keep_figure15)
-    summary = run(tmp_path, n_demos=2, seed=0, render=True, replay_trials=1)
+    summary = run(tmp_path, n_demos=2, seed=0, render=True, replay_trials=1,
+                  replay_augment=1)
     for name in ("summary.json", "table2.md", "tree.json", "config.toml", "demo0.csv",
                  "demo1.csv", "figure15.png", "room_map.png", "room.png"):
         assert (tmp_path / name).is_file(), name
@@ -56,7 +57,8 @@ def test_experiment_writes_its_outputs(tmp_path, monkeypatch):
         d["steps"] for d in summary["demonstrations"]]
     assert "| A | torso-button |" in (tmp_path / "table2.md").read_text()
     replay = saved["replay"]
-    assert set(replay["by_policy"]) == {"spline", "ridge"}
+    assert set(replay["by_policy"]) == {"spline", "ridge", "ridge_aug"}
+    assert replay["perturbation"]["torso_cm_rad"] == [20.0, 0.3]
     assert set(replay["per_skill"]) <= {f"{r}" for r in EXPECTED_SKILLS}
     assert all(0.0 <= v <= 1.0 for v in replay["per_skill"].values())
     assert 0.0 <= replay["chain"] <= 1.0 and replay["trials"] == 1

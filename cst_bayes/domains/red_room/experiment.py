@@ -139,7 +139,8 @@ def run(
     seed: int = 0,
     render: bool = True,
     progress: Callable[[str], None] | None = None,
-    replay_trials: int = 10,
+    replay_trials: int = 20,
+    replay_augment: int = 5,
 ) -> dict[str, Any]:
     """Run the Red Room experiment and write its outputs into ``out``.
 
@@ -151,6 +152,9 @@ def run(
         progress: called with one line per stage.
         replay_trials: replays of each skill and of the whole chain, per policy kind
             (:mod:`cst_bayes.domains.red_room.replay`; 0: no replay).
+        replay_augment: start poses of the perturbed innate executions that the
+            ``ridge_aug`` policies are also trained on
+            (:func:`~cst_bayes.domains.red_room.replay.perturbed_executions`).
 
     Returns:
         The summary (also written as ``summary.json``).
@@ -221,13 +225,17 @@ def run(
         from cst_bayes.domains.red_room.replay import PERTURBATION, replay_forest
 
         say(f"replaying every skill and the chain from {replay_trials} perturbed starts "
-            "(spline and ridge policies)")
+            "(spline, ridge and ridge_aug policies)")
         replay = replay_forest(forest, {d.name: f for d, f in zip(demos, frames, strict=True)},
-                               trials=replay_trials, seed=seed, progress=say)
+                               trials=replay_trials, seed=seed,
+                               augment_runs=replay_augment, progress=say)
         summary["replay"] = {
             "policy": "spline", "per_skill": replay.per_skill["spline"],
             "chain": replay.chain["spline"], "trials": replay_trials,
-            "perturbation_cm_rad": {k: list(v) for k, v in PERTURBATION.items()},
+            "augment_runs": replay_augment,
+            "perturbation": {"torso_cm_rad": list(PERTURBATION["torso"]),
+                             "hand_cm": list(PERTURBATION["hand"]),
+                             "chain_start_cm_rad": list(PERTURBATION["start"])},
             "by_policy": {k: {"per_skill": replay.per_skill[k], "chain": replay.chain[k]}
                           for k in replay.per_skill}}
         for kind, rates in replay.per_skill.items():
@@ -252,15 +260,23 @@ def run(
         lines.append(f"| {letter} | {abstraction} | {text} | {count} of {len(demos)} |"
                      + rates)
     if replay is not None:
+        tp, th = PERTURBATION["torso"]
+        hp = PERTURBATION["hand"][0]
         lines += ["", "Whole chain replayed from the start: "
                   + ", ".join(f"{k} {100 * replay.chain[k]:.0f}%" for k in kinds)
-                  + f" ({replay_trials} perturbed starts each). Replay policies: `spline`, "
+                  + f" ({replay_trials} perturbed starts each). Perturbations (uniform, "
+                  f"redrawn when the robot would touch a wall or object): a torso skill's start "
+                  f"and the chain's start pose moved by up to +-{tp:.0f} cm in x and in y and "
+                  f"turned by up to +-{th:.2f} rad; a hand skill's start, the hand moved by up "
+                  f"to +-{hp:.0f} cm in x, y (with the torso) and z. Replay policies: `spline`, "
                   "smoothing splines through one demonstration of the skill in its own "
                   "abstraction's variables, tracked in closed loop (the paper's policy for this "
                   "domain); `ridge`, the tree skills' ridge regressions on a 5th-order Fourier "
-                  "basis (Section 6.1), stopped when the skill's value fit says its goal is "
-                  "reached. A replay succeeds when the skill's ground-truth goal holds "
-                  "(cst_bayes/domains/red_room/replay.py)."]
+                  "basis (Section 6.1), trained on the merged demonstrations; `ridge_aug`, the "
+                  "same regressions also trained on the innate controllers executed from "
+                  "perturbed skill starts (other seeds than the replay's); both ridge kinds stop "
+                  "when the skill's value fit says its goal is reached. A replay succeeds when "
+                  "the skill's ground-truth goal holds (cst_bayes/domains/red_room/replay.py)."]
     _write(out / "table2.md", "\n".join(lines) + "\n")
     summary["seconds"] = round(time.perf_counter() - t0, 1)
     _write(out / "summary.json", json.dumps(summary, indent=1, default=float))

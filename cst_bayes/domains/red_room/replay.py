@@ -44,7 +44,7 @@ from cst_bayes.domains.red_room.recorder import (
     run_unlogged,
     skill_of,
 )
-from cst_bayes.domains.red_room.room import OBJECT_SPECS
+from cst_bayes.domains.red_room.room import OBJECT_SPECS, ROOM_GROUP
 from cst_bayes.domains.red_room.sim import (
     ACTION_COLUMNS,
     CONTROL_HZ,
@@ -54,10 +54,11 @@ from cst_bayes.domains.red_room.sim import (
     RedRoom,
 )
 
-__all__ = ["GOALS", "PERTURBATION", "TABLE2_ABSTRACTIONS", "SplinePolicy", "ReplayTrial",
-           "ReplayResult", "ALIGN_TOLERANCE", "skill_object", "skill_motor", "goal_reached",
-           "skill_starts", "evaluate_replay", "true_spans", "skill_nodes", "replay_inputs",
-           "replay_forest"]
+__all__ = ["GOALS", "PERTURBATION", "CLEARANCE", "MAX_DRAWS", "AUGMENT_SEED",
+           "TABLE2_ABSTRACTIONS", "SplinePolicy", "ReplayTrial", "ReplayResult",
+           "ALIGN_TOLERANCE", "skill_object", "skill_motor", "goal_reached", "skill_starts",
+           "place", "evaluate_replay", "true_spans", "skill_nodes", "perturbed_executions",
+           "augmented_skill", "replay_inputs", "replay_forest"]
 
 DT = 1.0 / CONTROL_HZ
 ALIGN_TOLERANCE = 0.06
@@ -66,10 +67,21 @@ TABLE2_ABSTRACTIONS = ("torso-button", "torso-button", "hand-button", "torso-han
                        "torso-handle", "hand-handle", "torso-entrance", "torso-entrance",
                        "torso-switch", "hand-switch")
 """The abstraction of each skill of :data:`EXPECTED_SKILLS` (Table 2)."""
-PERTURBATION = {"torso": (2.0, 0.03), "hand": (1.5, 0.03), "start": (5.0, 0.1)}
-"""Uniform displacement half-widths (cm, rad) applied before a replay: at a torso skill's
-start, at a hand skill's start (small enough that the robot is still at the object), and at the
-start pose of a chain replay."""
+PERTURBATION = {"torso": (20.0, 0.3), "hand": (5.0, 5.0), "start": (20.0, 0.3)}
+"""Uniform displacement half-widths applied before a replay, as a person placing the robot by
+hand would displace it: at a torso skill's start and at the chain's start pose, (cm, rad): the
+torso moved by up to 20 cm in x and in y and turned by up to 0.3 rad; at a hand skill's start,
+(cm, cm): the hand moved by up to 5 cm in each of x, y (the torso moved with it, heading kept)
+and z (the arm's start height). A draw that puts the robot within :data:`CLEARANCE` of a wall
+or object, or on the far side of one, is redrawn (:func:`place`)."""
+CLEARANCE = 0.02
+"""Smallest gap (m) between the displaced robot and the room's walls and objects."""
+MAX_DRAWS = 100
+"""Draws of a displacement before :func:`place` gives up."""
+AUGMENT_SEED = 1000
+"""Seeds of the perturbed innate executions that :func:`perturbed_executions` records start
+here, far from the replay's seeds (0, 1, ...), so the ridge policies are not trained on the
+starts they are scored on."""
 
 
 def skill_object(skill: str) -> str:
@@ -314,14 +326,78 @@ def _run(sim: RedRoom, runner: _Runner) -> int:
     return len(rows)
 
 
-def _draw(rng: np.random.Generator, half: tuple[float, float]) -> tuple[float, float, float]:
-    dp, dth = half
-    return (rng.uniform(-dp, dp), rng.uniform(-dp, dp), rng.uniform(-dth, dth))
+def _draw(rng: np.random.Generator, kind: str) -> tuple[float, float, float, float]:
+    """One displacement ``(dx cm, dy cm, dtheta rad, dz cm)`` of :data:`PERTURBATION`'s
+    ``kind`` ("torso", "start": dz = 0; "hand": dtheta = 0)."""
+    dp, second = PERTURBATION[kind]
+    dx, dy = rng.uniform(-dp, dp), rng.uniform(-dp, dp)
+    if kind == "hand":
+        return (float(dx), float(dy), 0.0, float(rng.uniform(-second, second)))
+    return (float(dx), float(dy), float(rng.uniform(-second, second)), 0.0)
 
 
-def _displace(sim: RedRoom, d: tuple[float, float, float]) -> None:
+def _displace(sim: RedRoom, d: tuple[float, float, float, float]) -> bool:
+    """Displace the robot by ``d`` (see :func:`_draw`); returns whether the new start is
+    physically valid: the robot is at least :data:`CLEARANCE` from every wall and object, and
+    the straight line it was moved along crosses none (it has not been put through a wall)."""
+    bc = sim.bc
     x, y, th = sim.pose()
-    sim.set_pose(x + d[0], y + d[1], th + d[2], retract_arm=False)
+    nx, ny = x + d[0], y + d[1]
+    hit = bc.rayTestBatch([[x / 100, y / 100, 0.3]], [[nx / 100, ny / 100, 0.3]],
+                          collisionFilterMask=ROOM_GROUP)[0]
+    sim.set_pose(nx, ny, th + d[2], retract_arm=False)
+    if d[3]:
+        sim.robot.reset_arm(sim.robot.hand_target + np.array([0.0, 0.0, d[3] / 100]))
+    near = bc.getClosestPoints(sim.robot.body, sim.room, CLEARANCE)
+    return hit[0] == -1 and not near
+
+
+def place(sim: RedRoom, snap: Any, rng: np.random.Generator, kind: str
+          ) -> tuple[float, float, float, float]:
+    """Draw displacements of ``kind`` until one from ``snap`` is physically valid
+    (:func:`_displace`); leaves the simulator there and returns the displacement.
+
+    Raises:
+        RuntimeError: no valid displacement in :data:`MAX_DRAWS` draws.
+    """
+    for _ in range(MAX_DRAWS):
+        d = _draw(rng, kind)
+        sim.restore(snap)
+        if _displace(sim, d):
+            return d
+    raise RuntimeError(f"no physically valid {kind} displacement in {MAX_DRAWS} draws: "
+                       f"{sim.state_dict()}")
+
+
+def _skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY
+                 ) -> tuple[dict[str, Any], dict[str, int]]:
+    """:func:`skill_starts`, and the index in ``policy`` of the controller that each skill's
+    start state is reached in."""
+    snaps: dict[str, Any] = {}
+    index: dict[str, int] = {}
+
+    def take(skill: str, i: int) -> None:
+        snaps[skill] = sim.snapshot()
+        index[skill] = i
+
+    for i, name in enumerate(policy):
+        if name.startswith("navigate_"):
+            obj = name[len("navigate_"):]
+            phase = "through" if obj == "entrance" else "approach"
+            if f"torso_{obj}:align" not in snaps:
+                take(f"torso_{obj}:align", i)
+            run_unlogged(sim, name, until_phase="align")
+            take(f"torso_{obj}:{phase}", i)
+            run_unlogged(sim, name)
+        elif name == "hand_extend":
+            take(f"hand_{sim.location()}", i)
+            run_unlogged(sim, name)
+        else:
+            run_unlogged(sim, name)
+    keep = [k for k in snaps if k in EXPECTED_SKILLS]
+    for k in set(snaps) - set(keep):
+        _release(sim, [snaps[k]])
+    return {k: snaps[k] for k in keep}, {k: index[k] for k in keep}
 
 
 def skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> dict[str, Any]:
@@ -332,22 +408,7 @@ def skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> dict[s
     Raises:
         DemonstrationFailed: a controller failed.
     """
-    snaps: dict[str, Any] = {}
-
-    for name in policy:
-        if name.startswith("navigate_"):
-            obj = name[len("navigate_"):]
-            phase = "through" if obj == "entrance" else "approach"
-            snaps.setdefault(f"torso_{obj}:align", sim.snapshot())
-            run_unlogged(sim, name, until_phase="align")
-            snaps[f"torso_{obj}:{phase}"] = sim.snapshot()
-            run_unlogged(sim, name)
-        elif name == "hand_extend":
-            snaps[f"hand_{sim.location()}"] = sim.snapshot()
-            run_unlogged(sim, name)
-        else:
-            run_unlogged(sim, name)
-    return {k: v for k, v in snaps.items() if k in EXPECTED_SKILLS}
+    return _skill_starts(sim, policy)[0]
 
 
 def _release(sim: RedRoom, snaps) -> None:
@@ -357,35 +418,38 @@ def _release(sim: RedRoom, snaps) -> None:
             remove(snap.bullet)
 
 
-def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 10, seed: int = 0,
+def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 20, seed: int = 0,
                     kinds: Sequence[str] = ("spline", "ridge"),
                     progress: Callable[[str], None] | None = None) -> ReplayResult:
     """Replay every Table 2 skill and the whole chain ``trials`` times with each policy kind.
 
     Trial ``k`` resets the simulator with seed ``k`` (a perturbed start pose), runs the innate
     controllers once through the task taking a snapshot at each skill's start
-    (:func:`skill_starts`), and replays each skill from its snapshot displaced by a random
-    offset (:data:`PERTURBATION`; the same offset for every policy kind); the chain is replayed
-    from the start pose displaced the same way.
+    (:func:`skill_starts`), and replays each skill from its snapshot displaced at random
+    (:data:`PERTURBATION`, redrawn until physically valid: :func:`place`; the same
+    displacement for every policy kind); the chain is replayed from the start pose displaced
+    the same way (the torso's half-widths).
 
     Args:
-        skills: Table 2 skill name -> ``{"ridge": Skill, "successor": Skill | None,
-            "spline": SplinePolicy, "steps": demonstrated length}``.
+        skills: Table 2 skill name -> ``{"spline": SplinePolicy, "steps": demonstrated length,
+            <ridge kind>: Skill, ...}``: every kind other than ``"spline"`` names a ridge
+            :class:`~cst_bayes.trees.skill.Skill` (``"ridge"``: the tree's own).
         trials: replays per skill and of the chain.
         seed: seed of the displacements.
-        kinds: the policy kinds to replay (``"spline"``, ``"ridge"``).
+        kinds: the policy kinds to replay (``"spline"`` or a ridge key of ``skills``).
         progress: called with a message after each trial.
     """
     names = [s for s in EXPECTED_SKILLS if s in skills]
     runners: dict[str, list[_Runner]] = {}
     for kind in kinds:
-        if kind == "ridge":
-            runners[kind] = [_ridge_runner(n, skills[n]["ridge"], int(skills[n]["steps"]))
-                             for n in names]
-        elif kind == "spline":
+        if kind == "spline":
             runners[kind] = [_spline_runner(n, skills[n]["spline"]) for n in names]
+        elif all(skills[n].get(kind) is not None for n in names):
+            runners[kind] = [_ridge_runner(n, skills[n][kind], int(skills[n]["steps"]))
+                             for n in names]
         else:
-            raise ValueError(f"unknown policy kind {kind!r}; use 'spline' or 'ridge'")
+            raise ValueError(f"unknown policy kind {kind!r}: 'spline' or a ridge skill key of "
+                             "every skill")
     rng = np.random.default_rng(seed)
     out: list[ReplayTrial] = []
     with RedRoom(seed=0) as sim:
@@ -394,13 +458,13 @@ def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 10, s
             start = sim.snapshot()
             snaps = skill_starts(sim)
             for i, name in enumerate(names):
-                offset = _draw(rng, PERTURBATION[skill_motor(name)])
+                offset = place(sim, snaps[name], rng, skill_motor(name))
                 for kind in kinds:
                     sim.restore(snaps[name])
                     _displace(sim, offset)
                     steps = _run(sim, runners[kind][i])
                     out.append(ReplayTrial(name, kind, k, goal_reached(sim, name), steps))
-            offset = _draw(rng, PERTURBATION["start"])
+            offset = place(sim, start, rng, "start")
             for kind in kinds:
                 sim.restore(start)
                 _displace(sim, offset)
@@ -459,11 +523,96 @@ def skill_nodes(forest, frames: Mapping[str, Any]) -> dict[str, int]:
     return out
 
 
-def replay_inputs(forest, frames: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def perturbed_executions(runs: int = 5, seed: int = AUGMENT_SEED,
+                         policy: Sequence[str] = OPTIMAL_POLICY,
+                         progress: Callable[[str], None] | None = None) -> dict[str, list[Any]]:
+    """Data augmentation for the ridge policies: the innate controllers executed from
+    perturbed skill starts, logged.
+
+    Run ``k`` resets the simulator with seed ``seed + k``, takes the skill starts
+    (:func:`skill_starts`), and from each Table 2 skill's start displaced as for a replay
+    (:func:`place`, its own generator seeded ``seed + k``) runs the controllers that the skill
+    is made of, logging. Every logged row goes to the skill its controller phase belongs to
+    (:func:`~cst_bayes.domains.red_room.recorder.skill_of`): from an off-normal approach start
+    the navigation controller first re-aligns, and those rows are align data. Executions whose
+    controller fails are dropped.
+
+    Args:
+        runs: start poses (each gives one execution from every skill's start).
+        seed: seed of the first start pose and of its displacements.
+        policy: the controller sequence.
+        progress: called with a message after each run.
+
+    Returns:
+        Table 2 skill -> the logged frames (rows of that skill only).
+    """
+    from cst_bayes.domains.red_room.controllers import run_controller
+
+    out: dict[str, list[Any]] = {s: [] for s in EXPECTED_SKILLS}
+    with RedRoom(seed=seed) as sim:
+        for k in range(runs):
+            sim.reset(seed=seed + k)
+            rng = np.random.default_rng(seed + k)
+            snaps, index = _skill_starts(sim, policy)
+            names = [s for s in EXPECTED_SKILLS if s in snaps]
+            for j, name in enumerate(names):
+                place(sim, snaps[name], rng, skill_motor(name))
+                stop = index[names[j + 1]] if j + 1 < len(names) else len(policy)
+                sim.recording, sim.log = True, []
+                ok = True
+                try:
+                    for i in range(index[name], max(stop, index[name] + 1)):
+                        if not run_controller(sim, policy[i]).success:
+                            ok = False
+                            break
+                        if sim.done:
+                            break
+                finally:
+                    sim.recording = False
+                frame = sim.frame()
+                if not ok or frame.empty:
+                    continue
+                skill = frame["controller"].map(lambda c: skill_of(str(c)))
+                for other in out:
+                    rows = frame[(skill == other).to_numpy()]
+                    if len(rows):
+                        out[other].append(rows.reset_index(drop=True))
+            _release(sim, snaps.values())
+            if progress is not None:
+                progress(f"perturbed innate executions {k + 1}/{runs}")
+    return out
+
+
+def augmented_skill(forest, node_id: int, extra: Sequence[Any], model=None,
+                    policy_order: int = 5):
+    """The node's ridge skill refitted on its demonstrated states and actions plus ``extra``
+    frames (:func:`perturbed_executions`); initiation set and value function as the tree's
+    (the same outside states and merge statistics), the Fourier order and the ridge penalty
+    (10-fold cross-validation) as :meth:`~cst_bayes.trees.forest.SkillForest.fit_skills`."""
+    from cst_bayes.trees.skill import Skill
+
+    node = forest.nodes[node_id]
+    base = forest.skills[node_id]
+    columns = list(forest.library[node.abstraction].columns)
+    data = forest.skill_data(node_id, list(base.actions))
+    extra = [f for f in extra if len(f)]
+    inside = np.concatenate([data["inside"], *[f[columns].to_numpy(float) for f in extra]])
+    acts = np.concatenate([data["actions"],
+                           *[f[list(base.actions)].to_numpy(float) for f in extra]])
+    return Skill.fit(node_id, forest.library[node.abstraction], inside, data["outside"], acts,
+                     base.actions, node.merge_stats, model, node.parent, base.goal_states,
+                     policy_order=policy_order)
+
+
+def replay_inputs(forest, frames: Mapping[str, Any],
+                  executions: Mapping[str, Sequence[Any]] | None = None,
+                  model=None) -> dict[str, dict[str, Any]]:
     """What :func:`evaluate_replay` needs for each Table 2 skill found in ``forest`` (whose
     skills must have been fitted with the action columns): the node's ridge skill, its
-    successor's (the parent's; None for a root), and a spline policy through the node's first
-    segment (plus the state it led to)."""
+    successor's (the parent's; None for a root), a spline policy through the node's first
+    segment (plus the state it led to), and, given ``executions``
+    (:func:`perturbed_executions`), ``"ridge_aug"``: the ridge skill refitted on them too
+    (:func:`augmented_skill`, value weights from ``model``)."""
     out: dict[str, dict[str, Any]] = {}
     for skill, node_id in skill_nodes(forest, frames).items():
         node = forest.nodes[node_id]
@@ -479,11 +628,15 @@ def replay_inputs(forest, frames: Mapping[str, Any]) -> dict[str, dict[str, Any]
                                        overrun=8 if skill == EXPECTED_SKILLS[-1] else 0),
             "steps": ref.end - ref.start,
         }
+        if executions is not None:
+            out[skill]["ridge_aug"] = augmented_skill(forest, node_id,
+                                                      executions.get(skill, ()), model)
     return out
 
 
-def replay_forest(forest, frames: Mapping[str, Any], trials: int = 10, seed: int = 0,
-                  kinds: Sequence[str] = ("spline", "ridge"),
+def replay_forest(forest, frames: Mapping[str, Any], trials: int = 20, seed: int = 0,
+                  kinds: Sequence[str] = ("spline", "ridge", "ridge_aug"),
+                  augment_runs: int = 5,
                   progress: Callable[[str], None] | None = None) -> ReplayResult:
     """Fit the forest's skills with the action columns (if not fitted yet) and replay every
     Table 2 skill found in it (:func:`replay_inputs`, :func:`evaluate_replay`).
@@ -493,19 +646,27 @@ def replay_forest(forest, frames: Mapping[str, Any], trials: int = 10, seed: int
         frames: the demonstrations' full logs (ground truth included), by name.
         trials: replays per skill and of the chain.
         seed: seed of the displacements.
-        kinds: the policy kinds.
+        kinds: the policy kinds: ``"spline"``, ``"ridge"`` (the tree's skills, trained on the
+            demonstrations) and ``"ridge_aug"`` (also trained on ``augment_runs`` perturbed
+            innate executions of every skill, :func:`perturbed_executions`).
+        augment_runs: start poses of the perturbed innate executions.
         progress: called with a message after each trial.
     """
     import warnings
 
-    if "ridge" in kinds and not all(s.policy is not None for s in forest.skills.values()):
-        from cst_bayes.config import CSTConfig
+    from cst_bayes.config import CSTConfig
 
-        model = CSTConfig.from_dict(forest.config).build_merge_model()
+    model = CSTConfig.from_dict(forest.config).build_merge_model()
+    ridge = [k for k in kinds if k != "spline"]
+    if ridge and not all(s.policy is not None for s in forest.skills.values()):
         with warnings.catch_warnings():  # ill-conditioned folds of the 216-feature hand bases
             warnings.simplefilter("ignore")
             forest = forest.fit_skills(actions=ACTION_COLUMNS, model=model)
+    executions = None
+    if "ridge_aug" in kinds:
+        executions = perturbed_executions(augment_runs, progress=progress)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return evaluate_replay(replay_inputs(forest, frames), trials=trials, seed=seed,
-                               kinds=kinds, progress=progress)
+        inputs = replay_inputs(forest, frames, executions, model)
+        return evaluate_replay(inputs, trials=trials, seed=seed, kinds=kinds,
+                               progress=progress)
