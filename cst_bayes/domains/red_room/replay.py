@@ -254,6 +254,45 @@ class _Runner:
     max_steps: int
 
 
+class _FourierEval:
+    """A Fourier abstraction's features in plain numpy for one state at a time (the replay's
+    hot loop: the jax path costs ~1 ms a call); None from :meth:`of` for any other basis."""
+
+    def __init__(self, abstraction: Any) -> None:
+        self.lo = np.array([r[0] for r in abstraction.ranges], dtype=float)
+        self.hi = np.array([r[1] for r in abstraction.ranges], dtype=float)
+        self.coeffs = np.asarray(abstraction._coeffs, dtype=float)
+        self.clip = bool(abstraction.clip)
+
+    @classmethod
+    def of(cls, abstraction: Any) -> _FourierEval | None:
+        from abstractions.fourier import Fourier
+
+        return cls(abstraction) if isinstance(abstraction, Fourier) else None
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        x = (state - self.lo) / (self.hi - self.lo)
+        if self.clip:
+            x = np.clip(x, 0.0, 1.0)
+        return np.cos(np.pi * (self.coeffs @ x))
+
+
+def _skill_functions(node_skill: Any) -> tuple[Callable[[np.ndarray], np.ndarray],
+                                               Callable[[np.ndarray], float]]:
+    """``(act, value)`` of a ridge skill at one raw state: numpy evaluations of the same linear
+    maps when both bases are Fourier (:class:`_FourierEval`), else the skill's own methods."""
+    fp = _FourierEval.of(node_skill.policy_abstraction)
+    fv = _FourierEval.of(node_skill.abstraction)
+    policy = node_skill.policy
+    if fp is None or fv is None or not hasattr(policy, "coef_"):
+        return (lambda s: node_skill.act(s[None, :])[0],
+                lambda s: float(node_skill.value(s[None, :])[0]))
+    coef = np.atleast_2d(np.asarray(policy.coef_, dtype=float))
+    intercept = np.asarray(policy.intercept_, dtype=float)
+    weights = np.asarray(node_skill.weights, dtype=float)[: len(fv.coeffs)]
+    return (lambda s: coef @ fp(s) + intercept, lambda s: float(fv(s) @ weights))
+
+
 def _ridge_runner(skill: str, node_skill: Any, steps: int) -> _Runner:
     """Run a tree skill's ridge policy until its value fit says the goal is reached.
 
@@ -271,14 +310,16 @@ def _ridge_runner(skill: str, node_skill: Any, steps: int) -> _Runner:
     idx = ([acts.index("act_v"), acts.index("act_w")] if motor == "torso" else
            [acts.index(f"act_hand_{a}") for a in ("dx", "dy", "dz")])
 
+    act_of, value_of = _skill_functions(node_skill)
+
     def act(row: dict[str, Any], k: int) -> tuple[float, ...]:
-        a = node_skill.act(np.array([[row[c] for c in cols]]))[0]
+        a = act_of(np.array([row[c] for c in cols], dtype=float))
         return tuple(float(a[i]) for i in idx)
 
     def stop(row: dict[str, Any], k: int) -> bool:
         if row["switch_pressed"]:
             return True
-        value = float(node_skill.value(np.array([[row[c] for c in cols]]))[0])
+        value = value_of(np.array([row[c] for c in cols], dtype=float))
         return value >= -1.0  # the value fit (time to go, Section 3) says the goal is reached
 
     return _Runner(skill, act, stop, max(2 * steps, steps + 40))
@@ -583,13 +624,49 @@ def perturbed_executions(runs: int = 5, seed: int = AUGMENT_SEED,
     return out
 
 
-def augmented_skill(forest, node_id: int, extra: Sequence[Any], model=None,
-                    policy_order: int = 5):
-    """The node's ridge skill refitted on its demonstrated states and actions plus ``extra``
-    frames (:func:`perturbed_executions`); initiation set and value function as the tree's
-    (the same outside states and merge statistics), the Fourier order and the ridge penalty
-    (10-fold cross-validation) as :meth:`~cst_bayes.trees.forest.SkillForest.fit_skills`."""
-    from cst_bayes.trees.skill import Skill
+def _ridge_cv(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed: int = 0):
+    """:func:`~cst_bayes.trees.skill.fit_policy`'s choice (shuffled ``folds``-fold CV of the
+    penalties :data:`~cst_bayes.trees.skill.POLICY_ALPHAS` by mean R^2, intercept unpenalised)
+    with one eigendecomposition per fold instead of one solve per fold and penalty (the same
+    arithmetic, ~15x faster on the 216-feature hand bases); returns a fitted
+    :class:`~sklearn.linear_model.Ridge` with ``alpha_`` set, like a ``RidgeCV``."""
+    from sklearn.linear_model import Ridge
+    from sklearn.model_selection import KFold
+
+    from cst_bayes.trees.skill import POLICY_ALPHAS
+
+    X, Y = np.asarray(features, float), np.asarray(actions, float)
+    alphas = np.asarray(POLICY_ALPHAS, float)
+    scores = np.zeros(len(alphas))
+    cv = KFold(n_splits=min(int(folds), len(X)), shuffle=True, random_state=seed)
+    for train, test in cv.split(X):
+        xm, ym = X[train].mean(0), Y[train].mean(0)
+        Xc, Yc = X[train] - xm, Y[train] - ym
+        evals, evecs = np.linalg.eigh(Xc.T @ Xc)
+        proj = evecs.T @ (Xc.T @ Yc)
+        yt = Y[test]
+        ss_tot = ((yt - yt.mean(0)) ** 2).sum(0)
+        for i, alpha in enumerate(alphas):
+            coef = evecs @ (proj / (np.maximum(evals, 0.0) + alpha)[:, None])
+            pred = (X[test] - xm) @ coef + ym
+            ss_res = ((yt - pred) ** 2).sum(0)
+            r2 = np.where(ss_tot > 0, 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, 1.0),
+                          np.where(ss_res > 0, 0.0, 1.0))
+            scores[i] += r2.mean()
+    best = float(alphas[int(np.argmax(scores))])
+    model = Ridge(alpha=best).fit(X, Y)
+    model.alpha_ = best
+    return model
+
+
+def augmented_skill(forest, node_id: int, extra: Sequence[Any], folds: int = 10,
+                    seed: int = 0):
+    """The node's ridge skill with its policy refitted on its demonstrated states and actions
+    plus the rows of ``extra`` frames (:func:`perturbed_executions`): the same 5th-order
+    Fourier basis, the ridge penalty again by ``folds``-fold cross-validation
+    (:func:`_ridge_cv`, as :func:`~cst_bayes.trees.skill.fit_policy`); initiation set and
+    value function are the tree's."""
+    from cst_bayes.trees.skill import _features
 
     node = forest.nodes[node_id]
     base = forest.skills[node_id]
@@ -599,20 +676,20 @@ def augmented_skill(forest, node_id: int, extra: Sequence[Any], model=None,
     inside = np.concatenate([data["inside"], *[f[columns].to_numpy(float) for f in extra]])
     acts = np.concatenate([data["actions"],
                            *[f[list(base.actions)].to_numpy(float) for f in extra]])
-    return Skill.fit(node_id, forest.library[node.abstraction], inside, data["outside"], acts,
-                     base.actions, node.merge_stats, model, node.parent, base.goal_states,
-                     policy_order=policy_order)
+    policy = _ridge_cv(_features(base.policy_abstraction, inside), acts, folds=folds,
+                       seed=seed)
+    return dataclasses.replace(base, policy=policy)
 
 
 def replay_inputs(forest, frames: Mapping[str, Any],
-                  executions: Mapping[str, Sequence[Any]] | None = None,
-                  model=None) -> dict[str, dict[str, Any]]:
+                  executions: Mapping[str, Sequence[Any]] | None = None
+                  ) -> dict[str, dict[str, Any]]:
     """What :func:`evaluate_replay` needs for each Table 2 skill found in ``forest`` (whose
     skills must have been fitted with the action columns): the node's ridge skill, its
     successor's (the parent's; None for a root), a spline policy through the node's first
     segment (plus the state it led to), and, given ``executions``
     (:func:`perturbed_executions`), ``"ridge_aug"``: the ridge skill refitted on them too
-    (:func:`augmented_skill`, value weights from ``model``)."""
+    (:func:`augmented_skill`)."""
     out: dict[str, dict[str, Any]] = {}
     for skill, node_id in skill_nodes(forest, frames).items():
         node = forest.nodes[node_id]
@@ -630,7 +707,7 @@ def replay_inputs(forest, frames: Mapping[str, Any],
         }
         if executions is not None:
             out[skill]["ridge_aug"] = augmented_skill(forest, node_id,
-                                                      executions.get(skill, ()), model)
+                                                      executions.get(skill, ()))
     return out
 
 
@@ -654,11 +731,11 @@ def replay_forest(forest, frames: Mapping[str, Any], trials: int = 20, seed: int
     """
     import warnings
 
-    from cst_bayes.config import CSTConfig
-
-    model = CSTConfig.from_dict(forest.config).build_merge_model()
     ridge = [k for k in kinds if k != "spline"]
     if ridge and not all(s.policy is not None for s in forest.skills.values()):
+        from cst_bayes.config import CSTConfig
+
+        model = CSTConfig.from_dict(forest.config).build_merge_model()
         with warnings.catch_warnings():  # ill-conditioned folds of the 216-feature hand bases
             warnings.simplefilter("ignore")
             forest = forest.fit_skills(actions=ACTION_COLUMNS, model=model)
@@ -667,6 +744,6 @@ def replay_forest(forest, frames: Mapping[str, Any], trials: int = 20, seed: int
         executions = perturbed_executions(augment_runs, progress=progress)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        inputs = replay_inputs(forest, frames, executions, model)
+        inputs = replay_inputs(forest, frames, executions)
         return evaluate_replay(inputs, trials=trials, seed=seed, kinds=kinds,
                                progress=progress)
