@@ -2,18 +2,24 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+from abstractions.fourier import Fourier
 from cst_bayes.domains.red_room.replay import (
     CLEARANCE,
     PERTURBATION,
     _displace,
     _draw,
+    _ridge_cv,
+    _skill_functions,
     perturbed_executions,
     place,
 )
 from cst_bayes.domains.red_room.sim import RedRoom
+from cst_bayes.trees.skill import Skill, fit_policy
 
 
 def test_perturbations_are_at_least_the_issues_sizes() -> None:
@@ -47,7 +53,7 @@ def test_displacements_into_or_through_a_wall_are_invalid() -> None:
         sim.restore(start)
         assert not _displace(sim, (355.0 - x, 0.0, 0.0, 0.0))  # into the east wall
         sim.restore(start)
-        assert not _displace(sim, (250.0 - x, 0.0, 0.0, 0.0))  # its body within reach of it
+        assert not _displace(sim, (340.0 - x, 170.0 - y, 0.0, 0.0))  # its body touches it
         sim.restore(start)
         assert not _displace(sim, (420.0 - x, 60.0 - y, 0.0, 0.0))  # through the closed door
 
@@ -75,3 +81,27 @@ def test_perturbed_executions_log_every_skill() -> None:
     for frames in out.values():
         for f in frames:
             assert {"act_v", "act_w", "act_hand_dx", "controller"} <= set(f.columns)
+
+
+def test_numpy_skill_evaluation_matches_the_skill() -> None:
+    """The replay's numpy path gives the skill's own actions and values."""
+    rng = np.random.default_rng(0)
+    basis = Fourier("t", ["d", "a"], motor="torso", order=5, ranges=[[-400, 400], [-7, 7]])
+    inside = np.c_[rng.uniform(50, 250, 300), rng.uniform(-1, 1, 300)]
+    outside = np.c_[rng.uniform(50, 250, 100), rng.uniform(-1, 1, 100)]
+    acts = np.c_[np.sin(inside[:, 1]), inside[:, 0] / 100]
+    skill = Skill.fit(0, basis, inside, outside, acts, ("v", "w"), policy_order=5)
+    skill = dataclasses.replace(skill, weights=rng.normal(size=basis.num_features))
+    act, value = _skill_functions(skill)
+    assert np.allclose([act(x) for x in inside[:20]], skill.act(inside[:20]), atol=1e-8)
+    assert np.allclose([value(x) for x in inside[:20]], skill.value(inside[:20]), atol=1e-8)
+
+
+def test_fast_ridge_cv_chooses_what_fit_policy_chooses() -> None:
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(200, 12))
+    X[:, 6:] = X[:, :6] + 1e-3 * rng.normal(size=(200, 6))  # collinear, as Fourier bases are
+    Y = X[:, :2] @ np.array([[1.0, -2.0], [0.5, 0.3]]) + 0.1 * rng.normal(size=(200, 2))
+    ours, theirs = _ridge_cv(X, Y), fit_policy(X, Y)
+    assert ours.alpha_ == theirs.alpha_
+    assert np.allclose(ours.predict(X), theirs.predict(X), atol=1e-8)

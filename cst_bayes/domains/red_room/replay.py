@@ -284,7 +284,7 @@ def _skill_functions(node_skill: Any) -> tuple[Callable[[np.ndarray], np.ndarray
     fp = _FourierEval.of(node_skill.policy_abstraction)
     fv = _FourierEval.of(node_skill.abstraction)
     policy = node_skill.policy
-    if fp is None or fv is None or not hasattr(policy, "coef_"):
+    if fp is None or fv is None or not hasattr(policy, "coef_") or node_skill.weights is None:
         return (lambda s: node_skill.act(s[None, :])[0],
                 lambda s: float(node_skill.value(s[None, :])[0]))
     coef = np.atleast_2d(np.asarray(policy.coef_, dtype=float))
