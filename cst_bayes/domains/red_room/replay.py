@@ -1,7 +1,7 @@
 """Replaying learned skills in the simulator (Section 7 of the paper: replay of the Red Room
 skills from perturbed start states).
 
-Two kinds of skill policy are replayed:
+Three kinds of skill policy are replayed:
 
 * ``ridge``: the tree's own skills (:class:`~cst_bayes.trees.skill.Skill`): ridge regression from a
   5th-order Fourier basis of the skill's abstraction state to the demonstrated actions
@@ -10,6 +10,9 @@ Two kinds of skill policy are replayed:
   is done. (The successor's initiation classifier cannot serve as the goal test here: a hand
   skill's successor is a torso skill whose features do not change while the hand moves, so it
   accepts the state from the first step.)
+* ``ridge_aug``: the same regressions trained also on the innate controllers executed from
+  perturbed starts of every skill (:func:`perturbed_executions`, other seeds than the replay's),
+  a data augmentation that the simulator allows; the same basis, cross-validation and stop.
 * ``spline``: the paper's alternative for this domain, "closed-loop manipulation policies by
   fitting splines over relative spatial waypoints" from a single demonstration: smoothing
   splines through the skill's abstraction state along one demonstration (the object's distance
@@ -24,8 +27,10 @@ approach), its mechanism actuated (a hand skill). Each skill is replayed from ``
 start states: the simulator is reset with seed ``k`` (a perturbed start pose), the innate
 controllers run up to the skill's start (:func:`skill_starts`, the states of
 :func:`~cst_bayes.domains.red_room.recorder.run_until_skill` in one pass), and the robot is then
-displaced at random (:data:`PERTURBATION`); the whole chain is replayed from the start pose,
-displaced the same way.
+displaced at random as a person placing it would (:data:`PERTURBATION`: up to +-20 cm and
++-0.3 rad for a torso skill, +-5 cm of the hand for a hand skill), redrawn until the start is
+physically valid (:func:`place`); the whole chain is replayed from the start pose, displaced as
+a torso skill.
 """
 
 from __future__ import annotations
