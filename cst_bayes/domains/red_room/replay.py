@@ -1,7 +1,7 @@
 """Replaying learned skills in the simulator (Section 7 of the paper: replay of the Red Room
 skills from perturbed start states).
 
-Two kinds of skill policy are replayed:
+Three kinds of skill policy are replayed:
 
 * ``ridge``: the tree's own skills (:class:`~cst_bayes.trees.skill.Skill`): ridge regression from a
   5th-order Fourier basis of the skill's abstraction state to the demonstrated actions
@@ -10,6 +10,9 @@ Two kinds of skill policy are replayed:
   is done. (The successor's initiation classifier cannot serve as the goal test here: a hand
   skill's successor is a torso skill whose features do not change while the hand moves, so it
   accepts the state from the first step.)
+* ``ridge_aug``: the same regressions trained also on the innate controllers executed from
+  perturbed starts of every skill (:func:`perturbed_executions`, other seeds than the replay's),
+  a data augmentation that the simulator allows; the same basis, cross-validation and stop.
 * ``spline``: the paper's alternative for this domain, "closed-loop manipulation policies by
   fitting splines over relative spatial waypoints" from a single demonstration: smoothing
   splines through the skill's abstraction state along one demonstration (the object's distance
@@ -24,8 +27,10 @@ approach), its mechanism actuated (a hand skill). Each skill is replayed from ``
 start states: the simulator is reset with seed ``k`` (a perturbed start pose), the innate
 controllers run up to the skill's start (:func:`skill_starts`, the states of
 :func:`~cst_bayes.domains.red_room.recorder.run_until_skill` in one pass), and the robot is then
-displaced at random (:data:`PERTURBATION`); the whole chain is replayed from the start pose,
-displaced the same way.
+displaced at random as a person placing it would (:data:`PERTURBATION`: up to +-20 cm and
++-0.3 rad for a torso skill, +-5 cm of the hand for a hand skill), redrawn until the start is
+physically valid (:func:`place`); the whole chain is replayed from the start pose, displaced as
+a torso skill.
 """
 
 from __future__ import annotations
@@ -44,7 +49,7 @@ from cst_bayes.domains.red_room.recorder import (
     run_unlogged,
     skill_of,
 )
-from cst_bayes.domains.red_room.room import OBJECT_SPECS
+from cst_bayes.domains.red_room.room import OBJECT_SPECS, ROOM_GROUP
 from cst_bayes.domains.red_room.sim import (
     ACTION_COLUMNS,
     CONTROL_HZ,
@@ -54,10 +59,11 @@ from cst_bayes.domains.red_room.sim import (
     RedRoom,
 )
 
-__all__ = ["GOALS", "PERTURBATION", "TABLE2_ABSTRACTIONS", "SplinePolicy", "ReplayTrial",
-           "ReplayResult", "ALIGN_TOLERANCE", "skill_object", "skill_motor", "goal_reached",
-           "skill_starts", "evaluate_replay", "true_spans", "skill_nodes", "replay_inputs",
-           "replay_forest"]
+__all__ = ["GOALS", "PERTURBATION", "CLEARANCE", "MAX_DRAWS", "AUGMENT_SEED",
+           "TABLE2_ABSTRACTIONS", "SplinePolicy", "ReplayTrial", "ReplayResult",
+           "ALIGN_TOLERANCE", "skill_object", "skill_motor", "goal_reached", "skill_starts",
+           "place", "evaluate_replay", "true_spans", "skill_nodes", "perturbed_executions",
+           "augmented_skill", "replay_inputs", "replay_forest"]
 
 DT = 1.0 / CONTROL_HZ
 ALIGN_TOLERANCE = 0.06
@@ -66,10 +72,21 @@ TABLE2_ABSTRACTIONS = ("torso-button", "torso-button", "hand-button", "torso-han
                        "torso-handle", "hand-handle", "torso-entrance", "torso-entrance",
                        "torso-switch", "hand-switch")
 """The abstraction of each skill of :data:`EXPECTED_SKILLS` (Table 2)."""
-PERTURBATION = {"torso": (2.0, 0.03), "hand": (1.5, 0.03), "start": (5.0, 0.1)}
-"""Uniform displacement half-widths (cm, rad) applied before a replay: at a torso skill's
-start, at a hand skill's start (small enough that the robot is still at the object), and at the
-start pose of a chain replay."""
+PERTURBATION = {"torso": (20.0, 0.3), "hand": (5.0, 5.0), "start": (20.0, 0.3)}
+"""Uniform displacement half-widths applied before a replay, as a person placing the robot by
+hand would displace it: at a torso skill's start and at the chain's start pose, (cm, rad): the
+torso moved by up to 20 cm in x and in y and turned by up to 0.3 rad; at a hand skill's start,
+(cm, cm): the hand moved by up to 5 cm in each of x, y (the torso moved with it, heading kept)
+and z (the arm's start height). A draw that puts the robot within :data:`CLEARANCE` of a wall
+or object, or on the far side of one, is redrawn (:func:`place`)."""
+CLEARANCE = 0.02
+"""Smallest gap (m) between the displaced robot and the room's walls and objects."""
+MAX_DRAWS = 100
+"""Draws of a displacement before :func:`place` gives up."""
+AUGMENT_SEED = 1000
+"""Seeds of the perturbed innate executions that :func:`perturbed_executions` records start
+here, far from the replay's seeds (0, 1, ...), so the ridge policies are not trained on the
+starts they are scored on."""
 
 
 def skill_object(skill: str) -> str:
@@ -242,6 +259,45 @@ class _Runner:
     max_steps: int
 
 
+class _FourierEval:
+    """A Fourier abstraction's features in plain numpy for one state at a time (the replay's
+    hot loop: the jax path costs ~1 ms a call); None from :meth:`of` for any other basis."""
+
+    def __init__(self, abstraction: Any) -> None:
+        self.lo = np.array([r[0] for r in abstraction.ranges], dtype=float)
+        self.hi = np.array([r[1] for r in abstraction.ranges], dtype=float)
+        self.coeffs = np.asarray(abstraction._coeffs, dtype=float)
+        self.clip = bool(abstraction.clip)
+
+    @classmethod
+    def of(cls, abstraction: Any) -> _FourierEval | None:
+        from abstractions.fourier import Fourier
+
+        return cls(abstraction) if isinstance(abstraction, Fourier) else None
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        x = (state - self.lo) / (self.hi - self.lo)
+        if self.clip:
+            x = np.clip(x, 0.0, 1.0)
+        return np.cos(np.pi * (self.coeffs @ x))
+
+
+def _skill_functions(node_skill: Any) -> tuple[Callable[[np.ndarray], np.ndarray],
+                                               Callable[[np.ndarray], float]]:
+    """``(act, value)`` of a ridge skill at one raw state: numpy evaluations of the same linear
+    maps when both bases are Fourier (:class:`_FourierEval`), else the skill's own methods."""
+    fp = _FourierEval.of(node_skill.policy_abstraction)
+    fv = _FourierEval.of(node_skill.abstraction)
+    policy = node_skill.policy
+    if fp is None or fv is None or not hasattr(policy, "coef_") or node_skill.weights is None:
+        return (lambda s: node_skill.act(s[None, :])[0],
+                lambda s: float(node_skill.value(s[None, :])[0]))
+    coef = np.atleast_2d(np.asarray(policy.coef_, dtype=float))
+    intercept = np.asarray(policy.intercept_, dtype=float)
+    weights = np.asarray(node_skill.weights, dtype=float)[: len(fv.coeffs)]
+    return (lambda s: coef @ fp(s) + intercept, lambda s: float(fv(s) @ weights))
+
+
 def _ridge_runner(skill: str, node_skill: Any, steps: int) -> _Runner:
     """Run a tree skill's ridge policy until its value fit says the goal is reached.
 
@@ -259,14 +315,16 @@ def _ridge_runner(skill: str, node_skill: Any, steps: int) -> _Runner:
     idx = ([acts.index("act_v"), acts.index("act_w")] if motor == "torso" else
            [acts.index(f"act_hand_{a}") for a in ("dx", "dy", "dz")])
 
+    act_of, value_of = _skill_functions(node_skill)
+
     def act(row: dict[str, Any], k: int) -> tuple[float, ...]:
-        a = node_skill.act(np.array([[row[c] for c in cols]]))[0]
+        a = act_of(np.array([row[c] for c in cols], dtype=float))
         return tuple(float(a[i]) for i in idx)
 
     def stop(row: dict[str, Any], k: int) -> bool:
         if row["switch_pressed"]:
             return True
-        value = float(node_skill.value(np.array([[row[c] for c in cols]]))[0])
+        value = value_of(np.array([row[c] for c in cols], dtype=float))
         return value >= -1.0  # the value fit (time to go, Section 3) says the goal is reached
 
     return _Runner(skill, act, stop, max(2 * steps, steps + 40))
@@ -314,14 +372,78 @@ def _run(sim: RedRoom, runner: _Runner) -> int:
     return len(rows)
 
 
-def _draw(rng: np.random.Generator, half: tuple[float, float]) -> tuple[float, float, float]:
-    dp, dth = half
-    return (rng.uniform(-dp, dp), rng.uniform(-dp, dp), rng.uniform(-dth, dth))
+def _draw(rng: np.random.Generator, kind: str) -> tuple[float, float, float, float]:
+    """One displacement ``(dx cm, dy cm, dtheta rad, dz cm)`` of :data:`PERTURBATION`'s
+    ``kind`` ("torso", "start": dz = 0; "hand": dtheta = 0)."""
+    dp, second = PERTURBATION[kind]
+    dx, dy = rng.uniform(-dp, dp), rng.uniform(-dp, dp)
+    if kind == "hand":
+        return (float(dx), float(dy), 0.0, float(rng.uniform(-second, second)))
+    return (float(dx), float(dy), float(rng.uniform(-second, second)), 0.0)
 
 
-def _displace(sim: RedRoom, d: tuple[float, float, float]) -> None:
+def _displace(sim: RedRoom, d: tuple[float, float, float, float]) -> bool:
+    """Displace the robot by ``d`` (see :func:`_draw`); returns whether the new start is
+    physically valid: the robot is at least :data:`CLEARANCE` from every wall and object, and
+    the straight line it was moved along crosses none (it has not been put through a wall)."""
+    bc = sim.bc
     x, y, th = sim.pose()
-    sim.set_pose(x + d[0], y + d[1], th + d[2], retract_arm=False)
+    nx, ny = x + d[0], y + d[1]
+    hit = bc.rayTestBatch([[x / 100, y / 100, 0.3]], [[nx / 100, ny / 100, 0.3]],
+                          collisionFilterMask=ROOM_GROUP)[0]
+    sim.set_pose(nx, ny, th + d[2], retract_arm=False)
+    if d[3]:
+        sim.robot.reset_arm(sim.robot.hand_target + np.array([0.0, 0.0, d[3] / 100]))
+    near = bc.getClosestPoints(sim.robot.body, sim.room, CLEARANCE)
+    return hit[0] == -1 and not near
+
+
+def place(sim: RedRoom, snap: Any, rng: np.random.Generator, kind: str
+          ) -> tuple[float, float, float, float]:
+    """Draw displacements of ``kind`` until one from ``snap`` is physically valid
+    (:func:`_displace`); leaves the simulator there and returns the displacement.
+
+    Raises:
+        RuntimeError: no valid displacement in :data:`MAX_DRAWS` draws.
+    """
+    for _ in range(MAX_DRAWS):
+        d = _draw(rng, kind)
+        sim.restore(snap)
+        if _displace(sim, d):
+            return d
+    raise RuntimeError(f"no physically valid {kind} displacement in {MAX_DRAWS} draws: "
+                       f"{sim.state_dict()}")
+
+
+def _skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY
+                 ) -> tuple[dict[str, Any], dict[str, int]]:
+    """:func:`skill_starts`, and the index in ``policy`` of the controller that each skill's
+    start state is reached in."""
+    snaps: dict[str, Any] = {}
+    index: dict[str, int] = {}
+
+    def take(skill: str, i: int) -> None:
+        snaps[skill] = sim.snapshot()
+        index[skill] = i
+
+    for i, name in enumerate(policy):
+        if name.startswith("navigate_"):
+            obj = name[len("navigate_"):]
+            phase = "through" if obj == "entrance" else "approach"
+            if f"torso_{obj}:align" not in snaps:
+                take(f"torso_{obj}:align", i)
+            run_unlogged(sim, name, until_phase="align")
+            take(f"torso_{obj}:{phase}", i)
+            run_unlogged(sim, name)
+        elif name == "hand_extend":
+            take(f"hand_{sim.location()}", i)
+            run_unlogged(sim, name)
+        else:
+            run_unlogged(sim, name)
+    keep = [k for k in snaps if k in EXPECTED_SKILLS]
+    for k in set(snaps) - set(keep):
+        _release(sim, [snaps[k]])
+    return {k: snaps[k] for k in keep}, {k: index[k] for k in keep}
 
 
 def skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> dict[str, Any]:
@@ -332,22 +454,7 @@ def skill_starts(sim: RedRoom, policy: Sequence[str] = OPTIMAL_POLICY) -> dict[s
     Raises:
         DemonstrationFailed: a controller failed.
     """
-    snaps: dict[str, Any] = {}
-
-    for name in policy:
-        if name.startswith("navigate_"):
-            obj = name[len("navigate_"):]
-            phase = "through" if obj == "entrance" else "approach"
-            snaps.setdefault(f"torso_{obj}:align", sim.snapshot())
-            run_unlogged(sim, name, until_phase="align")
-            snaps[f"torso_{obj}:{phase}"] = sim.snapshot()
-            run_unlogged(sim, name)
-        elif name == "hand_extend":
-            snaps[f"hand_{sim.location()}"] = sim.snapshot()
-            run_unlogged(sim, name)
-        else:
-            run_unlogged(sim, name)
-    return {k: v for k, v in snaps.items() if k in EXPECTED_SKILLS}
+    return _skill_starts(sim, policy)[0]
 
 
 def _release(sim: RedRoom, snaps) -> None:
@@ -357,35 +464,38 @@ def _release(sim: RedRoom, snaps) -> None:
             remove(snap.bullet)
 
 
-def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 10, seed: int = 0,
+def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 20, seed: int = 0,
                     kinds: Sequence[str] = ("spline", "ridge"),
                     progress: Callable[[str], None] | None = None) -> ReplayResult:
     """Replay every Table 2 skill and the whole chain ``trials`` times with each policy kind.
 
     Trial ``k`` resets the simulator with seed ``k`` (a perturbed start pose), runs the innate
     controllers once through the task taking a snapshot at each skill's start
-    (:func:`skill_starts`), and replays each skill from its snapshot displaced by a random
-    offset (:data:`PERTURBATION`; the same offset for every policy kind); the chain is replayed
-    from the start pose displaced the same way.
+    (:func:`skill_starts`), and replays each skill from its snapshot displaced at random
+    (:data:`PERTURBATION`, redrawn until physically valid: :func:`place`; the same
+    displacement for every policy kind); the chain is replayed from the start pose displaced
+    the same way (the torso's half-widths).
 
     Args:
-        skills: Table 2 skill name -> ``{"ridge": Skill, "successor": Skill | None,
-            "spline": SplinePolicy, "steps": demonstrated length}``.
+        skills: Table 2 skill name -> ``{"spline": SplinePolicy, "steps": demonstrated length,
+            <ridge kind>: Skill, ...}``: every kind other than ``"spline"`` names a ridge
+            :class:`~cst_bayes.trees.skill.Skill` (``"ridge"``: the tree's own).
         trials: replays per skill and of the chain.
         seed: seed of the displacements.
-        kinds: the policy kinds to replay (``"spline"``, ``"ridge"``).
+        kinds: the policy kinds to replay (``"spline"`` or a ridge key of ``skills``).
         progress: called with a message after each trial.
     """
     names = [s for s in EXPECTED_SKILLS if s in skills]
     runners: dict[str, list[_Runner]] = {}
     for kind in kinds:
-        if kind == "ridge":
-            runners[kind] = [_ridge_runner(n, skills[n]["ridge"], int(skills[n]["steps"]))
-                             for n in names]
-        elif kind == "spline":
+        if kind == "spline":
             runners[kind] = [_spline_runner(n, skills[n]["spline"]) for n in names]
+        elif all(skills[n].get(kind) is not None for n in names):
+            runners[kind] = [_ridge_runner(n, skills[n][kind], int(skills[n]["steps"]))
+                             for n in names]
         else:
-            raise ValueError(f"unknown policy kind {kind!r}; use 'spline' or 'ridge'")
+            raise ValueError(f"unknown policy kind {kind!r}: 'spline' or a ridge skill key of "
+                             "every skill")
     rng = np.random.default_rng(seed)
     out: list[ReplayTrial] = []
     with RedRoom(seed=0) as sim:
@@ -394,13 +504,13 @@ def evaluate_replay(skills: Mapping[str, Mapping[str, Any]], trials: int = 10, s
             start = sim.snapshot()
             snaps = skill_starts(sim)
             for i, name in enumerate(names):
-                offset = _draw(rng, PERTURBATION[skill_motor(name)])
+                offset = place(sim, snaps[name], rng, skill_motor(name))
                 for kind in kinds:
                     sim.restore(snaps[name])
                     _displace(sim, offset)
                     steps = _run(sim, runners[kind][i])
                     out.append(ReplayTrial(name, kind, k, goal_reached(sim, name), steps))
-            offset = _draw(rng, PERTURBATION["start"])
+            offset = place(sim, start, rng, "start")
             for kind in kinds:
                 sim.restore(start)
                 _displace(sim, offset)
@@ -459,11 +569,132 @@ def skill_nodes(forest, frames: Mapping[str, Any]) -> dict[str, int]:
     return out
 
 
-def replay_inputs(forest, frames: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+def perturbed_executions(runs: int = 5, seed: int = AUGMENT_SEED,
+                         policy: Sequence[str] = OPTIMAL_POLICY,
+                         progress: Callable[[str], None] | None = None) -> dict[str, list[Any]]:
+    """Data augmentation for the ridge policies: the innate controllers executed from
+    perturbed skill starts, logged.
+
+    Run ``k`` resets the simulator with seed ``seed + k``, takes the skill starts
+    (:func:`skill_starts`), and from each Table 2 skill's start displaced as for a replay
+    (:func:`place`, its own generator seeded ``seed + k``) runs the controllers that the skill
+    is made of, logging. Every logged row goes to the skill its controller phase belongs to
+    (:func:`~cst_bayes.domains.red_room.recorder.skill_of`): from an off-normal approach start
+    the navigation controller first re-aligns, and those rows are align data. Executions whose
+    controller fails are dropped.
+
+    Args:
+        runs: start poses (each gives one execution from every skill's start).
+        seed: seed of the first start pose and of its displacements.
+        policy: the controller sequence.
+        progress: called with a message after each run.
+
+    Returns:
+        Table 2 skill -> the logged frames (rows of that skill only).
+    """
+    from cst_bayes.domains.red_room.controllers import run_controller
+
+    out: dict[str, list[Any]] = {s: [] for s in EXPECTED_SKILLS}
+    with RedRoom(seed=seed) as sim:
+        for k in range(runs):
+            sim.reset(seed=seed + k)
+            rng = np.random.default_rng(seed + k)
+            snaps, index = _skill_starts(sim, policy)
+            names = [s for s in EXPECTED_SKILLS if s in snaps]
+            for j, name in enumerate(names):
+                place(sim, snaps[name], rng, skill_motor(name))
+                stop = index[names[j + 1]] if j + 1 < len(names) else len(policy)
+                sim.recording, sim.log = True, []
+                ok = True
+                try:
+                    for i in range(index[name], max(stop, index[name] + 1)):
+                        if not run_controller(sim, policy[i]).success:
+                            ok = False
+                            break
+                        if sim.done:
+                            break
+                finally:
+                    sim.recording = False
+                frame = sim.frame()
+                if not ok or frame.empty:
+                    continue
+                skill = frame["controller"].map(lambda c: skill_of(str(c)))
+                for other in out:
+                    rows = frame[(skill == other).to_numpy()]
+                    if len(rows):
+                        out[other].append(rows.reset_index(drop=True))
+            _release(sim, snaps.values())
+            if progress is not None:
+                progress(f"perturbed innate executions {k + 1}/{runs}")
+    return out
+
+
+def _ridge_cv(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed: int = 0):
+    """:func:`~cst_bayes.trees.skill.fit_policy`'s choice (shuffled ``folds``-fold CV of the
+    penalties :data:`~cst_bayes.trees.skill.POLICY_ALPHAS` by mean R^2, intercept unpenalised)
+    with one eigendecomposition per fold instead of one solve per fold and penalty (the same
+    arithmetic, ~15x faster on the 216-feature hand bases); returns a fitted
+    :class:`~sklearn.linear_model.Ridge` with ``alpha_`` set, like a ``RidgeCV``."""
+    from sklearn.linear_model import Ridge
+    from sklearn.model_selection import KFold
+
+    from cst_bayes.trees.skill import POLICY_ALPHAS
+
+    X, Y = np.asarray(features, float), np.asarray(actions, float)
+    alphas = np.asarray(POLICY_ALPHAS, float)
+    scores = np.zeros(len(alphas))
+    cv = KFold(n_splits=min(int(folds), len(X)), shuffle=True, random_state=seed)
+    for train, test in cv.split(X):
+        xm, ym = X[train].mean(0), Y[train].mean(0)
+        Xc, Yc = X[train] - xm, Y[train] - ym
+        evals, evecs = np.linalg.eigh(Xc.T @ Xc)
+        proj = evecs.T @ (Xc.T @ Yc)
+        yt = Y[test]
+        ss_tot = ((yt - yt.mean(0)) ** 2).sum(0)
+        for i, alpha in enumerate(alphas):
+            coef = evecs @ (proj / (np.maximum(evals, 0.0) + alpha)[:, None])
+            pred = (X[test] - xm) @ coef + ym
+            ss_res = ((yt - pred) ** 2).sum(0)
+            r2 = np.where(ss_tot > 0, 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, 1.0),
+                          np.where(ss_res > 0, 0.0, 1.0))
+            scores[i] += r2.mean()
+    best = float(alphas[int(np.argmax(scores))])
+    model = Ridge(alpha=best).fit(X, Y)
+    model.alpha_ = best
+    return model
+
+
+def augmented_skill(forest, node_id: int, extra: Sequence[Any], folds: int = 10,
+                    seed: int = 0):
+    """The node's ridge skill with its policy refitted on its demonstrated states and actions
+    plus the rows of ``extra`` frames (:func:`perturbed_executions`): the same 5th-order
+    Fourier basis, the ridge penalty again by ``folds``-fold cross-validation
+    (:func:`_ridge_cv`, as :func:`~cst_bayes.trees.skill.fit_policy`); initiation set and
+    value function are the tree's."""
+    from cst_bayes.trees.skill import _features
+
+    node = forest.nodes[node_id]
+    base = forest.skills[node_id]
+    columns = list(forest.library[node.abstraction].columns)
+    data = forest.skill_data(node_id, list(base.actions))
+    extra = [f for f in extra if len(f)]
+    inside = np.concatenate([data["inside"], *[f[columns].to_numpy(float) for f in extra]])
+    acts = np.concatenate([data["actions"],
+                           *[f[list(base.actions)].to_numpy(float) for f in extra]])
+    policy = _ridge_cv(_features(base.policy_abstraction, inside), acts, folds=folds,
+                       seed=seed)
+    return dataclasses.replace(base, policy=policy)
+
+
+def replay_inputs(forest, frames: Mapping[str, Any],
+                  executions: Mapping[str, Sequence[Any]] | None = None
+                  ) -> dict[str, dict[str, Any]]:
     """What :func:`evaluate_replay` needs for each Table 2 skill found in ``forest`` (whose
     skills must have been fitted with the action columns): the node's ridge skill, its
-    successor's (the parent's; None for a root), and a spline policy through the node's first
-    segment (plus the state it led to)."""
+    successor's (the parent's; None for a root), a spline policy through the node's first
+    segment (plus the state it led to), and, given ``executions``
+    (:func:`perturbed_executions`), ``"ridge_aug"``: the ridge skill refitted on them too
+    (:func:`augmented_skill`)."""
     out: dict[str, dict[str, Any]] = {}
     for skill, node_id in skill_nodes(forest, frames).items():
         node = forest.nodes[node_id]
@@ -479,11 +710,15 @@ def replay_inputs(forest, frames: Mapping[str, Any]) -> dict[str, dict[str, Any]
                                        overrun=8 if skill == EXPECTED_SKILLS[-1] else 0),
             "steps": ref.end - ref.start,
         }
+        if executions is not None:
+            out[skill]["ridge_aug"] = augmented_skill(forest, node_id,
+                                                      executions.get(skill, ()))
     return out
 
 
-def replay_forest(forest, frames: Mapping[str, Any], trials: int = 10, seed: int = 0,
-                  kinds: Sequence[str] = ("spline", "ridge"),
+def replay_forest(forest, frames: Mapping[str, Any], trials: int = 20, seed: int = 0,
+                  kinds: Sequence[str] = ("spline", "ridge", "ridge_aug"),
+                  augment_runs: int = 5,
                   progress: Callable[[str], None] | None = None) -> ReplayResult:
     """Fit the forest's skills with the action columns (if not fitted yet) and replay every
     Table 2 skill found in it (:func:`replay_inputs`, :func:`evaluate_replay`).
@@ -493,19 +728,27 @@ def replay_forest(forest, frames: Mapping[str, Any], trials: int = 10, seed: int
         frames: the demonstrations' full logs (ground truth included), by name.
         trials: replays per skill and of the chain.
         seed: seed of the displacements.
-        kinds: the policy kinds.
+        kinds: the policy kinds: ``"spline"``, ``"ridge"`` (the tree's skills, trained on the
+            demonstrations) and ``"ridge_aug"`` (also trained on ``augment_runs`` perturbed
+            innate executions of every skill, :func:`perturbed_executions`).
+        augment_runs: start poses of the perturbed innate executions.
         progress: called with a message after each trial.
     """
     import warnings
 
-    if "ridge" in kinds and not all(s.policy is not None for s in forest.skills.values()):
+    ridge = [k for k in kinds if k != "spline"]
+    if ridge and not all(s.policy is not None for s in forest.skills.values()):
         from cst_bayes.config import CSTConfig
 
         model = CSTConfig.from_dict(forest.config).build_merge_model()
         with warnings.catch_warnings():  # ill-conditioned folds of the 216-feature hand bases
             warnings.simplefilter("ignore")
             forest = forest.fit_skills(actions=ACTION_COLUMNS, model=model)
+    executions = None
+    if "ridge_aug" in kinds:
+        executions = perturbed_executions(augment_runs, progress=progress)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return evaluate_replay(replay_inputs(forest, frames), trials=trials, seed=seed,
-                               kinds=kinds, progress=progress)
+        inputs = replay_inputs(forest, frames, executions)
+        return evaluate_replay(inputs, trials=trials, seed=seed, kinds=kinds,
+                               progress=progress)
