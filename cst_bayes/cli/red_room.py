@@ -39,7 +39,9 @@ def register(subparsers) -> None:
         "red-room", help="learn the Red Room task, record demonstrations, build the skill tree",
         description="Learn the Red Room task (Section 7), record demonstrations of the learned "
                     "controller sequence, segment and merge them with CST, and write "
-                    "summary.json, table2.md, the demonstrations and figures into --out.")
+                    "summary.json, table2.md, the demonstrations and figures into --out. If "
+                    "learning does not find the optimal controller sequence, says so in one "
+                    "line and exits with status 2 before recording any demonstration.")
     p.add_argument("--demos", type=int, default=5, help="number of demonstrations (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of learning and demonstrations")
     p.add_argument("--out", default="out", help="output directory (default out/)")

@@ -52,6 +52,7 @@ def test_experiment_writes_its_outputs(tmp_path, monkeypatch):
         assert (tmp_path / name).is_file(), name
     saved = json.loads((tmp_path / "summary.json").read_text())
     assert saved["learning"]["episodes"] == summary["learning"]["episodes"] >= 1
+    assert saved["learning"]["optimal"] is True
     assert [d["steps"] for d in saved["demonstrations"]] == [
         d["steps"] for d in summary["demonstrations"]]
     assert "| A | torso-button |" in (tmp_path / "table2.md").read_text()
@@ -96,3 +97,31 @@ def test_red_room_subcommand_passes_replay_trials_through(monkeypatch, tmp_path)
     assert main(["red-room", "--replay-trials", "0", "--demos", "1", "--quiet",
                  "--out", str(tmp_path)]) == 0
     assert seen["replay_trials"] == 0 and seen["n_demos"] == 1 and seen["out"] == str(tmp_path)
+
+
+def test_red_room_subcommand_fails_loudly_when_learning_is_not_optimal(monkeypatch, tmp_path,
+                                                                     capsys):
+    import cst_bayes.domains.red_room.learning as learning
+    import cst_bayes.domains.red_room.recorder as recorder
+    from cst_bayes.cli import main
+
+    def stuck(seed=0, **kwargs):
+        return learning.LearningResult(
+            episodes=30, episode_seconds=[1.0] * 30, episode_sim_seconds=[229.0] * 30,
+            episode_controllers=[["navigate_handle"]] * 30, episode_explored=[0] * 30,
+            policy=["navigate_handle"], optimal=False, model=learning.TransitionModel())
+
+    def no_demonstrations(*args, **kwargs):
+        raise AssertionError("demonstrations recorded after learning failed")
+
+    monkeypatch.setattr(learning, "learn_task", stuck)
+    monkeypatch.setattr(recorder, "record_demonstrations", no_demonstrations)
+    out = tmp_path / "out"
+    assert main(["red-room", "--seed", "5", "--demos", "2", "--replay-trials", "0",
+                 "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    errors = [line for line in captured.err.splitlines() if "error" in line]
+    assert errors == ["cst-bayes: error: learning did not find the optimal controller sequence "
+                      "for seed 5 after 30 episodes (found: navigate_handle)"]
+    assert "match Table 2" not in captured.err + captured.out
+    assert not list(out.glob("demo*.csv")) and not (out / "summary.json").exists()

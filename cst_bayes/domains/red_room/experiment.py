@@ -154,6 +154,10 @@ def run(
 
     Returns:
         The summary (also written as ``summary.json``).
+
+    Raises:
+        LearningError: the task learner did not find the optimal controller sequence (checked
+            before any demonstration is recorded or written).
     """
     from cst_bayes.domains.red_room.config import red_room_config
     from cst_bayes.domains.red_room.learning import learn_task
@@ -167,6 +171,8 @@ def run(
 
     say("learning the task (exploration + value iteration)")
     learning = learn_task(seed=seed)
+    # a non-optimal policy would be demonstrated, segmented and reported as if it were the task
+    learning.require_optimal(seed)
     say(f"  {learning.episodes} episodes, policy: {' -> '.join(learning.policy)}")
 
     say(f"recording {n_demos} demonstrations at 8 Hz")
@@ -208,7 +214,7 @@ def run(
                      "episode_seconds": [round(float(s), 3) for s in learning.episode_seconds],
                      "episode_sim_seconds": [round(float(s), 1)
                                              for s in learning.episode_sim_seconds],
-                     "policy": list(learning.policy)},
+                     "policy": list(learning.policy), "optimal": bool(learning.optimal)},
         "trees": len(forest.trees),
         "skills": len(forest.nodes),
         "table2_matches": int(sum(r["matches_table2"] for r in rows)),
