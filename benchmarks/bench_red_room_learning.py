@@ -55,12 +55,12 @@ def parse_seeds(text: str) -> list[int]:
             rng = range(int(lo), int(hi) + 1) if sep else range(int(lo), int(lo) + 1)
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"--seeds: {part!r} is not a seed or a range like 0-49") from None
+                f"{part!r} is not a seed or a range like 0-49") from None
         if not rng or rng.start < 0:
-            raise argparse.ArgumentTypeError(f"--seeds: {part!r} is empty or negative")
+            raise argparse.ArgumentTypeError(f"{part!r} is empty or negative")
         seeds.extend(s for s in rng if s not in seeds)
     if not seeds:
-        raise argparse.ArgumentTypeError("--seeds: no seed given")
+        raise argparse.ArgumentTypeError("no seed given")
     return seeds
 
 
@@ -137,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     load = os.getloadavg()
+    machine = platform.processor() or platform.machine()
     rows: list[dict] = []
     with mp.get_context("spawn").Pool(args.jobs, maxtasksperchild=1) as pool:
         for row in pool.imap_unordered(learn_one, args.seeds):
@@ -154,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         "# Red Room task learning over seeds: `bench_red_room_learning.py`", "",
         f"`learn_task(seed)` (defaults: at most 30 episodes, start poses perturbed by up to "
         f"5 cm / 0.1 rad) for {len(rows)} seeds, {args.jobs} worker processes, one BLAS/XLA "
-        f"thread each; {wall / 60:.1f} min wall in all. Machine: {platform.processor() or '?'}, "
+        f"thread each; {wall / 60:.1f} min wall in all. Machine: {machine}, "
         f"{os.cpu_count()} logical CPUs, load average at start "
         f"{load[0]:.1f}, {load[1]:.1f}, {load[2]:.1f}; Python {platform.python_version()}. "
         "Robot time is simulated time; wall time depends on the machine's load. Regenerate "
