@@ -160,16 +160,9 @@ def _print_importtime(rows: list[tuple[int, int, str, str]], top: int = 10) -> N
 
 def machine() -> str:
     """CPU model, core count, load average, Python version and platform."""
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "?"
-    return (f"{cpu}, {os.cpu_count()} logical CPUs, load average {load}, "
+    from _machine import cpu_model, load_average
+
+    return (f"{cpu_model()}, {os.cpu_count()} logical CPUs, load average {load_average()}, "
             f"Python {platform.python_version()}, {platform.system()}")
 
 

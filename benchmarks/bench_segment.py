@@ -244,18 +244,10 @@ def bench_throughput(N=120, M=60, Q=7, m=4, T=20_000) -> float:
 
 # -- the run ----------------------------------------------------------------------------------
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import jax
+    from _machine import cpu_model, load_average
 
-    ncpu = os.cpu_count()
-    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    cpu, ncpu, load = cpu_model(), os.cpu_count(), load_average()
     return (f"{cpu}, {ncpu} logical CPUs, load average at start {load} (a shared machine: "
             f"expect +-30% on single timings), Python {platform.python_version()}, "
             f"jax {jax.__version__}, {platform.system()}")

@@ -271,9 +271,9 @@ class _FourierEval:
 
     @classmethod
     def of(cls, abstraction: Any) -> _FourierEval | None:
-        from abstractions.fourier import Fourier
+        from cst_bayes.abstraction import load_abstraction  # the registry, never the plugin module
 
-        return cls(abstraction) if isinstance(abstraction, Fourier) else None
+        return cls(abstraction) if isinstance(abstraction, load_abstraction("fourier")) else None
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         x = (state - self.lo) / (self.hi - self.lo)
