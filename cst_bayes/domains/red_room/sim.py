@@ -41,7 +41,8 @@ HAND_MAX = 6.0
 ARM_GOAL_SPEED = 0.10
 """Speed (m/s) at which a background arm goal (retraction during navigation) is tracked."""
 DEFAULT_START_NOISE = (15.0, 0.0)
-"""Default start-pose perturbation: uniform +-0.2 rad in heading, +-10 cm along the heading."""
+"""Default start-pose perturbation ``(cm, rad)``: up to +-15 cm along the heading, the heading
+itself unchanged (see :func:`perturbed_start`)."""
 
 FEATURE_COLUMNS: list[str] = [c for o in OBJECTS for c in (*feature_columns(o), f"{o}_visible")]
 """Sensed feature columns, per object: torso dist/angle, hand dx/dy/dz, visible."""
