@@ -22,7 +22,7 @@ from cst_bayes.domains import synthetic
 from cst_bayes.inference.evidence import segment_stats
 from cst_bayes.returns import truncated_returns
 from cst_bayes.trees import SkillForest, merge_chain
-from cst_bayes.trees.skill import POLICY_ALPHAS, Skill, policy_basis
+from cst_bayes.trees.skill import POLICY_ALPHAS, Skill, fit_policy, policy_basis
 
 ACTIONS = ("vx", "vy")
 INITIATION_RATE = 0.9
@@ -168,3 +168,19 @@ def test_lone_skill_accepts_every_state():
                                                                                           "q"))
     assert skill.initiation is None and skill.can_initiate(states).all()
     assert r2_score(states[:, 0], skill.act(states)[:, 0]) > 0.99
+
+
+def test_fit_policy_chooses_what_sklearn_ridgecv_chooses():
+    """The eigendecomposition CV of :func:`fit_policy` against ``RidgeCV`` itself, on
+    near-collinear features (as Fourier bases are) and two outputs."""
+    from sklearn.linear_model import RidgeCV
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(200, 12))
+    X[:, 6:] = X[:, :6] + 1e-3 * rng.normal(size=(200, 6))
+    Y = X[:, :2] @ np.array([[1.0, -2.0], [0.5, 0.3]]) + 0.1 * rng.normal(size=(200, 2))
+    ours = fit_policy(X, Y, folds=10, seed=4)
+    theirs = RidgeCV(alphas=POLICY_ALPHAS, cv=KFold(10, shuffle=True, random_state=4)).fit(X, Y)
+    assert ours.alpha_ == theirs.alpha_
+    np.testing.assert_allclose(ours.predict(X), theirs.predict(X), atol=1e-8)
+    assert fit_policy(X[:3], Y[:3]) is None  # fewer than 4 samples: no two 2-sample folds

@@ -13,13 +13,12 @@ from cst_bayes.domains.red_room.replay import (
     PERTURBATION,
     _displace,
     _draw,
-    _ridge_cv,
     _skill_functions,
     perturbed_executions,
     place,
 )
 from cst_bayes.domains.red_room.sim import RedRoom
-from cst_bayes.trees.skill import Skill, fit_policy
+from cst_bayes.trees.skill import Skill
 
 
 def test_perturbations_are_at_least_the_issues_sizes() -> None:
@@ -95,13 +94,3 @@ def test_numpy_skill_evaluation_matches_the_skill() -> None:
     act, value = _skill_functions(skill)
     assert np.allclose([act(x) for x in inside[:20]], skill.act(inside[:20]), atol=1e-8)
     assert np.allclose([value(x) for x in inside[:20]], skill.value(inside[:20]), atol=1e-8)
-
-
-def test_fast_ridge_cv_chooses_what_fit_policy_chooses() -> None:
-    rng = np.random.default_rng(1)
-    X = rng.normal(size=(200, 12))
-    X[:, 6:] = X[:, :6] + 1e-3 * rng.normal(size=(200, 6))  # collinear, as Fourier bases are
-    Y = X[:, :2] @ np.array([[1.0, -2.0], [0.5, 0.3]]) + 0.1 * rng.normal(size=(200, 2))
-    ours, theirs = _ridge_cv(X, Y), fit_policy(X, Y)
-    assert ours.alpha_ == theirs.alpha_
-    assert np.allclose(ours.predict(X), theirs.predict(X), atol=1e-8)

@@ -629,49 +629,14 @@ def perturbed_executions(runs: int = 5, seed: int = AUGMENT_SEED,
     return out
 
 
-def _ridge_cv(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed: int = 0):
-    """:func:`~cst_bayes.trees.skill.fit_policy`'s choice (shuffled ``folds``-fold CV of the
-    penalties :data:`~cst_bayes.trees.skill.POLICY_ALPHAS` by mean R^2, intercept unpenalised)
-    with one eigendecomposition per fold instead of one solve per fold and penalty (the same
-    arithmetic, ~15x faster on the 216-feature hand bases); returns a fitted
-    :class:`~sklearn.linear_model.Ridge` with ``alpha_`` set, like a ``RidgeCV``."""
-    from sklearn.linear_model import Ridge
-    from sklearn.model_selection import KFold
-
-    from cst_bayes.trees.skill import POLICY_ALPHAS
-
-    X, Y = np.asarray(features, float), np.asarray(actions, float)
-    alphas = np.asarray(POLICY_ALPHAS, float)
-    scores = np.zeros(len(alphas))
-    cv = KFold(n_splits=min(int(folds), len(X)), shuffle=True, random_state=seed)
-    for train, test in cv.split(X):
-        xm, ym = X[train].mean(0), Y[train].mean(0)
-        Xc, Yc = X[train] - xm, Y[train] - ym
-        evals, evecs = np.linalg.eigh(Xc.T @ Xc)
-        proj = evecs.T @ (Xc.T @ Yc)
-        yt = Y[test]
-        ss_tot = ((yt - yt.mean(0)) ** 2).sum(0)
-        for i, alpha in enumerate(alphas):
-            coef = evecs @ (proj / (np.maximum(evals, 0.0) + alpha)[:, None])
-            pred = (X[test] - xm) @ coef + ym
-            ss_res = ((yt - pred) ** 2).sum(0)
-            r2 = np.where(ss_tot > 0, 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, 1.0),
-                          np.where(ss_res > 0, 0.0, 1.0))
-            scores[i] += r2.mean()
-    best = float(alphas[int(np.argmax(scores))])
-    model = Ridge(alpha=best).fit(X, Y)
-    model.alpha_ = best
-    return model
-
-
 def augmented_skill(forest, node_id: int, extra: Sequence[Any], folds: int = 10,
                     seed: int = 0):
     """The node's ridge skill with its policy refitted on its demonstrated states and actions
     plus the rows of ``extra`` frames (:func:`perturbed_executions`): the same 5th-order
     Fourier basis, the ridge penalty again by ``folds``-fold cross-validation
-    (:func:`_ridge_cv`, as :func:`~cst_bayes.trees.skill.fit_policy`); initiation set and
+    (:func:`~cst_bayes.trees.skill.fit_policy`); initiation set and
     value function are the tree's."""
-    from cst_bayes.trees.skill import _features
+    from cst_bayes.trees.skill import _features, fit_policy
 
     node = forest.nodes[node_id]
     base = forest.skills[node_id]
@@ -681,8 +646,8 @@ def augmented_skill(forest, node_id: int, extra: Sequence[Any], folds: int = 10,
     inside = np.concatenate([data["inside"], *[f[columns].to_numpy(float) for f in extra]])
     acts = np.concatenate([data["actions"],
                            *[f[list(base.actions)].to_numpy(float) for f in extra]])
-    policy = _ridge_cv(_features(base.policy_abstraction, inside), acts, folds=folds,
-                       seed=seed)
+    policy = fit_policy(_features(base.policy_abstraction, inside), acts, folds=folds,
+                        seed=seed)
     return dataclasses.replace(base, policy=policy)
 
 
