@@ -231,12 +231,16 @@ def segment_many(
     method: str = "online",
     seed: int | None = None,
     with_merge: bool | None = None,
+    keys: Sequence[int | jax.Array] | None = None,
 ) -> list[SkillChain]:
     """Segment many demonstrations; the online method runs them in one vmapped call.
 
     The demonstrations are padded to a common length
     (:func:`cst_bayes.inference.data.stack_padded`); each gets its own PRNG key, split from
-    ``seed`` (default ``config.seed``). The exact method runs them one by one.
+    ``seed`` (default ``config.seed``), or ``keys[i]`` (an int seed or a key) when ``keys`` is
+    given: then demonstration ``i``'s chain equals ``segment(demos[i], config, seed=keys[i])``
+    whatever else is in the batch (:mod:`cst_bayes.distributed` relies on it). The exact method
+    runs them one by one.
     """
     _check_method(method)
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
@@ -248,7 +252,12 @@ def segment_many(
     if method == "exact":
         results = [exact_map_segmentation(model, d, config.p) for d in datas]
     else:
-        keys = jax.random.split(as_key(config.seed if seed is None else seed), len(datas))
+        if keys is None:
+            keys = jax.random.split(as_key(config.seed if seed is None else seed), len(datas))
+        elif len(keys) != len(datas):
+            raise ConfigError(f"segment_many: {len(keys)} keys for {len(datas)} demonstrations")
+        else:
+            keys = jnp.stack([as_key(k) for k in keys])
         batch = online.online_map_segmentation_batch(model, stack_padded(datas),
                                                      online_params(config), keys)
         results = unstack(batch)
