@@ -77,21 +77,21 @@ def _segment_many(args: argparse.Namespace) -> int:
     prepare_out_dir(args.out_dir, make_manifest(config.to_dict(), args.method, config.seed,
                                                 SEED_RULE, [], [], False), args.resume)
 
-    bar = None
-    if not args.quiet:
-        from tqdm import tqdm
+    with _client(args) as client:
+        bar = None
+        if not args.quiet:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(files), desc="segment-many", unit="demo", file=sys.stderr,
-                   dynamic_ncols=True)
-    try:
-        with _client(args) as client:
+            bar = tqdm(total=len(files), desc="segment-many", unit="demo", file=sys.stderr,
+                       dynamic_ncols=True)
+        try:
             frame = segment_files(files, config, client, out_dir=args.out_dir,
                                   method=args.method, batch_size=args.batch_size,
                                   resume=args.resume,
                                   progress=None if bar is None else bar.update)
-    finally:
-        if bar is not None:
-            bar.close()
+        finally:
+            if bar is not None:
+                bar.close()
     done, failed = frame.attrs["done"], frame.attrs["failed"]
     for entry in failed:
         print(f"cst-bayes: failed: {entry['file']}: {entry['error']}", file=sys.stderr)

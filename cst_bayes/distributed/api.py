@@ -117,7 +117,8 @@ def segment_files(
         A pandas DataFrame with columns ``demo, start, end, abstraction, n, log_evidence``, one
         row per segment of every finished demonstration (this run's and, on resume, the earlier
         ones'), sorted by demo and start. ``frame.attrs["done"]`` and ``frame.attrs["failed"]``
-        are the manifest's lists.
+        are the manifest's lists; ``frame.attrs["pid"]`` maps each demonstration segmented in
+        this call to the process id of the worker that computed it (a diagnostic).
 
     Raises:
         ConfigError: bad inputs, batch size or output directory (before any work).
@@ -145,6 +146,7 @@ def segment_files(
     done: dict[str, dict[str, Any]] = {}
     failed: dict[str, dict[str, Any]] = {}
     rows: list[dict[str, Any]] = []
+    pids: dict[str, int] = {}
 
     def manifest(complete: bool) -> dict[str, Any]:
         return make_manifest(config.to_dict(), method, seed, SEED_RULE,
@@ -168,7 +170,7 @@ def segment_files(
             if client is None:
                 client = stack.enter_context(local_client(workers, dashboard=False))
             _run(client, todo, config, method, seed, batch_size, with_merge, out, done,
-                 failed, rows, progress)
+                 failed, rows, pids, progress)
 
     frame = _frame(rows)
     if out is not None:
@@ -178,11 +180,12 @@ def segment_files(
         write_manifest(out, manifest(True))
     frame.attrs["done"] = [done[k] for k in sorted(done)]
     frame.attrs["failed"] = [failed[k] for k in sorted(failed)]
+    frame.attrs["pid"] = pids
     return frame
 
 
 def _run(client, todo: list[Path], config, method: str, seed: int, batch_size: int,
-         with_merge, out: Path | None, done: dict, failed: dict, rows: list,
+         with_merge, out: Path | None, done: dict, failed: dict, rows: list, pids: dict,
          progress: Callable[[int], None] | None) -> None:
     """Submit one task per batch and take in each result once, as it completes."""
     from dask.distributed import as_completed
@@ -214,5 +217,6 @@ def _run(client, todo: list[Path], config, method: str, seed: int, batch_size: i
                 rows.extend(rec["rows"])
             else:
                 failed[name] = {"demo": name, "file": rec["file"], "error": rec["error"]}
+            pids[name] = rec["pid"]
         if progress is not None:
             progress(len(batch))
