@@ -22,13 +22,13 @@ import pytest
 
 from cst_bayes.cli import main
 from cst_bayes.config import MAX_SEED
+from cst_bayes.distributed import api as dist_api
 from cst_bayes.distributed import (
     demo_seed,
     expand_inputs,
     plan_batches,
     segment_files,
 )
-from cst_bayes.distributed import api as dist_api
 from cst_bayes.domains import synthetic
 from cst_bayes.errors import ConfigError
 from cst_bayes.segmentation.pipeline import segment
@@ -160,7 +160,7 @@ def test_two_workers_api_equals_one_by_one_and_bad_files_fail_alone(inputs, refe
                           out_dir=tmp_path / "out", batch_size=2)
     assert _outputs(tmp_path / "out") == reference
     assert sorted(writes) == sorted([f"{n}.json" for n in reference]
-                                    + ["segments.parquet", "manifest.json"])
+                                    + ["segments.parquet"])  # (manifest.json: its own writer)
     failed = {e["demo"]: e["error"] for e in frame.attrs["failed"]}
     assert sorted(failed) == sorted(BAD)
     assert "non-numeric value 'abc' at row 1" in failed["bad_value"]
@@ -302,7 +302,7 @@ def test_a_killed_worker_s_tasks_are_retried_elsewhere(inputs, reference, client
     assert frame.attrs["failed"] == []
     assert _outputs(tmp_path / "out") == {n: reference[n] for n in LENGTHS}
     assert sorted(writes) == sorted([f"{n}.json" for n in LENGTHS]
-                                    + ["segments.parquet", "manifest.json"])
+                                    + ["segments.parquet"])  # (manifest.json: its own writer)
     # the task that was running on the killed worker was computed again by another process
     batch = int(str(killed["keys"][0]).rsplit("-", 1)[1])
     order = plan_batches([LENGTHS[n] for n in LENGTHS], 1)

@@ -73,6 +73,14 @@ def read_manifest(out_dir: Path) -> dict[str, Any] | None:
     return data
 
 
+def _differences(a: Any, b: Any, where: str) -> list[tuple[str, Any, Any]]:
+    """The leaves where two JSON values differ, as ``(dotted.path, a, b)``."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [d for k in sorted(set(a) | set(b), key=str)
+                for d in _differences(a.get(k), b.get(k), f"{where}.{k}")]
+    return [] if a == b else [(where, a, b)]
+
+
 def check_compatible(old: dict[str, Any], new: dict[str, Any], path: Path) -> None:
     """Refuse to resume a run whose identity (config, method, seed, versions) differs.
 
@@ -80,14 +88,10 @@ def check_compatible(old: dict[str, Any], new: dict[str, Any], path: Path) -> No
         ConfigError: naming the first field that differs, its old and new values, and the fix.
     """
     for key in _IDENTITY:
-        if old.get(key) == new.get(key):
+        diffs = _differences(old.get(key), new.get(key), key)
+        if not diffs:
             continue
-        a, b = old.get(key), new.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
-            detail = "; ".join(f"{key}.{k}: {a.get(k)!r} there, {b.get(k)!r} now" for k in diff)
-        else:
-            detail = f"{key}: {a!r} there, {b!r} now"
+        detail = "; ".join(f"{where}: {a!r} there, {b!r} now" for where, a, b in diffs[:3])
         raise ConfigError(f"{path}: cannot resume, the existing manifest differs ({detail}); "
                           "rerun with the same config, method, seed and packages, or use an "
                           "empty --out-dir")

@@ -1,0 +1,133 @@
+"""Throughput of ``segment-many`` on Dask: 1 and 2 local workers against one process.
+
+One run, one machine, one data set: ``--n`` demonstrations of ``--steps`` steps
+(``cst_bayes.domains.synthetic.piecewise_linear(steps, seed=i)``, written as Parquet files),
+segmented with ``piecewise_linear_config()`` (online, N = 120, M = 60) three ways, side by side:
+
+* **single process**: :func:`cst_bayes.segmentation.pipeline.segment_many` in this process, on
+  the demonstrations already in memory, in batches of ``--batch-size`` (each with its derived
+  seeds, the same work the workers do), JAX compilation included (one compile per batch shape,
+  as a worker pays it);
+* **segment-many, W workers** (W = 1, 2): :func:`cst_bayes.distributed.segment_files` on a
+  ``LocalCluster`` of W worker processes, from the files to ``STEM.json``, ``segments.parquet``
+  and ``manifest.json`` on disk. The cluster's start is timed apart; each worker compiles
+  once per batch shape.
+
+Throughput is steps per second of wall time; scaling efficiency is the 2-worker throughput
+over twice the 1-worker throughput. The distributed segments are checked equal to the
+single-process ones (same seeds, so the same chains). The peak resident memory of every worker
+process is read after its run (``ru_maxrss``).
+
+Usage: ``python benchmarks/bench_segment_many.py [--n 10000] [--steps 1000] [--batch-size 64]
+[--workers 1 2]``. Prints a markdown table (paste it into ``benchmarks/README.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _machine import cpu_model, load_average  # noqa: E402
+
+
+def _peak_rss_mib() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10_000, help="demonstrations (default 10,000)")
+    ap.add_argument("--steps", type=int, default=1_000, help="steps each (default 1,000)")
+    ap.add_argument("--batch-size", type=int, default=64)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    args = ap.parse_args(argv)
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")
+
+    import jax
+    import numpy as np
+
+    from cst_bayes.distributed import demo_seed, local_client, plan_batches, segment_files
+    from cst_bayes.domains import synthetic
+    from cst_bayes.segmentation.pipeline import segment_many
+
+    config = synthetic.piecewise_linear_config()
+    steps_total = args.n * args.steps
+    load_start = load_average()
+    print(f"# bench_segment_many: {args.n:,} demos x {args.steps:,} steps, batch "
+          f"{args.batch_size}; {cpu_model()}, {os.cpu_count()} logical CPUs, load average "
+          f"{load_start}; Python {platform.python_version()}, jax {jax.__version__}",
+          flush=True)
+
+    with tempfile.TemporaryDirectory(prefix="bench_segment_many.") as tmp:
+        tmp = Path(tmp)
+        (tmp / "demos").mkdir()
+        t0 = time.perf_counter()
+        frames = {}
+        for i in range(args.n):
+            name = f"demo{i:06d}"
+            frames[name] = synthetic.piecewise_linear(args.steps, seed=i)[0]
+            frames[name].to_parquet(tmp / "demos" / f"{name}.parquet", index=False)
+        print(f"# wrote {args.n:,} Parquet files in {time.perf_counter() - t0:.1f} s",
+              flush=True)
+
+        # single process: segment_many over the same batches, compile included
+        names = sorted(frames)
+        plan = plan_batches([args.steps] * len(names), args.batch_size)
+        t0 = time.perf_counter()
+        base_rows = []
+        for batch in plan:
+            batch_names = [names[i] for i in batch]
+            demos = [config.demonstration(frames[n], n) for n in batch_names]
+            chains = segment_many(demos, config, keys=[demo_seed(config.seed, n)
+                                                       for n in batch_names])
+            base_rows += [(c.demo, s.start, s.end) for c in chains for s in c.segments]
+        base_s = time.perf_counter() - t0
+        rows = [("single process `segment_many`", 1, base_s, None, _peak_rss_mib())]
+        print(f"# single process: {base_s:.1f} s", flush=True)
+
+        for w in args.workers:
+            t0 = time.perf_counter()
+            with local_client(w, dashboard=False) as client:
+                client.wait_for_workers(w)
+                start_s = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                frame = segment_files(tmp / "demos", config, client, out_dir=tmp / f"out{w}",
+                                      batch_size=args.batch_size)
+                run_s = time.perf_counter() - t0
+                rss = client.run(_peak_rss_mib)
+            assert not frame.attrs["failed"], frame.attrs["failed"][:3]
+            got = sorted(zip(frame.demo, frame.start, frame.end, strict=True))
+            assert got == sorted(base_rows), "distributed segments differ from single-process"
+            rows.append((f"`segment-many`, {w} local worker(s)", w, run_s, start_s,
+                         float(np.max(list(rss.values())))))
+            print(f"# {w} worker(s): {run_s:.1f} s (+{start_s:.1f} s cluster start)",
+                  flush=True)
+
+    tput = {r[1] if r[3] is not None else 0: steps_total / r[2] for r in rows}
+    print()
+    print(f"{args.n:,} demos x {args.steps:,} steps = {steps_total:,} steps; batch "
+          f"{args.batch_size}; load average {load_start} at start, {load_average()} at end.")
+    print()
+    print("| run | wall (s) | steps/s | vs single process | peak RSS per process (MiB) |")
+    print("|---|---:|---:|---:|---:|")
+    for label, _w, secs, _start, rss in rows:
+        print(f"| {label} | {secs:.1f} | {steps_total / secs:,.0f} | "
+              f"{steps_total / secs / tput[0]:.2f}x | {rss:,.0f} |")
+    if 1 in tput and 2 in tput:
+        print()
+        print(f"Scaling efficiency (2 workers / (2 x 1 worker)): {tput[2] / (2 * tput[1]):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
