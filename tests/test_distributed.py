@@ -308,3 +308,41 @@ def test_a_killed_worker_s_tasks_are_retried_elsewhere(inputs, reference, client
     order = plan_batches([LENGTHS[n] for n in LENGTHS], 1)
     victim = list(LENGTHS)[order[batch][0]]
     assert frame.attrs["pid"][victim] != killed["pid"]
+
+
+@pytest.mark.slow
+def test_cli_on_an_existing_scheduler_starts_no_cluster(inputs, reference, tmp_path):
+    """``dask scheduler`` + ``dask worker`` (2 processes) on loopback, then ``--scheduler``."""
+    dask_cli = Path(sys.executable).with_name("dask")
+    port_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(dask_cli), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(port_file)],
+                              env=ENV, start_new_session=True, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + 120
+        while not port_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(port_file.read_text())["address"]
+        procs.append(subprocess.Popen(
+            [str(dask_cli), "worker", address, "--nworkers", "2", "--nthreads", "1",
+             "--host", "127.0.0.1", "--no-dashboard"], env=ENV, start_new_session=True,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        names = ["a0", "a1", "a3"]
+        run = subprocess.run(
+            [sys.executable, "-m", "cst_bayes.cli", "segment-many",
+             *[str(inputs / "demos" / f"{n}.csv") for n in names], "--config",
+             str(inputs / "cfg.toml"), "--out-dir", str(tmp_path / "out"), "--scheduler",
+             address, "--batch-size", "1"],
+            capture_output=True, text=True, timeout=600, env=ENV)
+    finally:
+        for proc in reversed(procs):
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert "local Dask cluster" not in run.stderr
+    assert _outputs(tmp_path / "out") == {n: reference[n] for n in names}
+    bad = _stderr_of(["segment-many", str(inputs / "demos" / "a0.csv"), "--config",
+                      str(inputs / "cfg.toml"), "--out-dir", str(tmp_path / "out2"),
+                      "--scheduler", address, "--connect-timeout", "2s", "--quiet"])
+    assert bad[0] == 2 and "cannot reach the Dask scheduler" in bad[1], bad
