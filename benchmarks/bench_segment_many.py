@@ -13,7 +13,9 @@ segmented with ``piecewise_linear_config()`` (online, N = 120, M = 60) three way
   and ``manifest.json`` on disk. The cluster's start is timed apart; each worker compiles
   once per batch shape.
 
-Throughput is steps per second of wall time; scaling efficiency is the 2-worker throughput
+Throughput is steps per second of wall time (and per CPU second, which a shared machine's
+load distorts less: the workers' CPU time is read from each process before and after its run,
+compilation included); scaling efficiency is the 2-worker throughput
 over twice the 1-worker throughput. The distributed segments are checked equal to the
 single-process ones (same seeds, so the same chains). The peak resident memory of every worker
 process is read after its run (``ru_maxrss``).
@@ -42,6 +44,22 @@ def _peak_rss_mib() -> float:
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _cpu_s() -> float:
+    import resource
+
+    use = resource.getrusage(resource.RUSAGE_SELF)
+    return use.ru_utime + use.ru_stime
+
+
+def _idle_rss_mib() -> float:
+    """A worker's resident memory with cst_bayes and JAX imported, before any task."""
+    import psutil
+
+    import cst_bayes.segmentation.pipeline  # noqa: F401
+
+    return psutil.Process().memory_info().rss / 2**20
 
 
 def main(argv=None) -> int:
@@ -83,7 +101,7 @@ def main(argv=None) -> int:
         # single process: segment_many over the same batches, compile included
         names = sorted(frames)
         plan = plan_batches([args.steps] * len(names), args.batch_size)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         base_rows = []
         for batch in plan:
             batch_names = [names[i] for i in batch]
@@ -91,8 +109,9 @@ def main(argv=None) -> int:
             chains = segment_many(demos, config, keys=[demo_seed(config.seed, n)
                                                        for n in batch_names])
             base_rows += [(c.demo, s.start, s.end) for c in chains for s in c.segments]
-        base_s = time.perf_counter() - t0
-        rows = [("single process `segment_many`", 1, base_s, None, _peak_rss_mib())]
+        base_s, base_cpu = time.perf_counter() - t0, _cpu_s() - c0
+        rows = [("single process `segment_many`", 1, base_s, None, base_cpu, None,
+                 _peak_rss_mib())]
         print(f"# single process: {base_s:.1f} s", flush=True)
 
         for w in args.workers:
@@ -100,16 +119,19 @@ def main(argv=None) -> int:
             with local_client(w, dashboard=False) as client:
                 client.wait_for_workers(w)
                 start_s = time.perf_counter() - t0
+                idle = client.run(_idle_rss_mib)
+                cpu0 = client.run(_cpu_s)
                 t0 = time.perf_counter()
                 frame = segment_files(tmp / "demos", config, client, out_dir=tmp / f"out{w}",
                                       batch_size=args.batch_size)
                 run_s = time.perf_counter() - t0
                 rss = client.run(_peak_rss_mib)
+                cpu = sum(client.run(_cpu_s).values()) - sum(cpu0.values())
             assert not frame.attrs["failed"], frame.attrs["failed"][:3]
             got = sorted(zip(frame.demo, frame.start, frame.end, strict=True))
             assert got == sorted(base_rows), "distributed segments differ from single-process"
-            rows.append((f"`segment-many`, {w} local worker(s)", w, run_s, start_s,
-                         float(np.max(list(rss.values())))))
+            rows.append((f"`segment-many`, {w} local worker(s)", w, run_s, start_s, cpu,
+                         float(np.max(list(idle.values()))), float(np.max(list(rss.values())))))
             print(f"# {w} worker(s): {run_s:.1f} s (+{start_s:.1f} s cluster start)",
                   flush=True)
 
@@ -118,11 +140,14 @@ def main(argv=None) -> int:
     print(f"{args.n:,} demos x {args.steps:,} steps = {steps_total:,} steps; batch "
           f"{args.batch_size}; load average {load_start} at start, {load_average()} at end.")
     print()
-    print("| run | wall (s) | steps/s | vs single process | peak RSS per process (MiB) |")
-    print("|---|---:|---:|---:|---:|")
-    for label, _w, secs, _start, rss in rows:
+    print("| run | wall (s) | steps/s | vs single process | CPU s (all processes) | "
+          "steps per CPU s | worker RSS idle / peak (MiB) |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for label, _w, secs, _start, cpu, idle, rss in rows:
+        mem = f"{rss:,.0f} (this process)" if idle is None else f"{idle:,.0f} / {rss:,.0f}"
         print(f"| {label} | {secs:.1f} | {steps_total / secs:,.0f} | "
-              f"{steps_total / secs / tput[0]:.2f}x | {rss:,.0f} |")
+              f"{steps_total / secs / tput[0]:.2f}x | {cpu:.1f} | {steps_total / cpu:,.0f} | "
+              f"{mem} |")
     if 1 in tput and 2 in tput:
         print()
         print(f"Scaling efficiency (2 workers / (2 x 1 worker)): {tput[2] / (2 * tput[1]):.2f}")
