@@ -15,6 +15,7 @@ _EXPORTS = {
     "cst_bayes.abstraction": ("Abstraction", "AbstractionLibrary", "load_abstraction"),
     "cst_bayes.config": ("CSTConfig", "MergeConfig"),
     "cst_bayes.demonstration": ("Demonstration",),
+    "cst_bayes.distributed.api": ("segment_files",),
     "cst_bayes.errors": ("CSTError", "ConfigError", "DemonstrationError", "PluginError",
                          "SegmentationError"),
     "cst_bayes.inference.data": ("SegmentationData",),
@@ -37,7 +38,8 @@ __all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "Config
     "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior", "Skill",
     "SkillChain", "SkillForest", "SkillTree", "build_tree", "load_abstraction", "load_model",
     "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
-    "segment", "segment_many", "segmentation_log_map", "truncated_returns"]
+    "segment", "segment_many", "segmentation_log_map", "truncated_returns",
+    "segment_files"]
 
 
 def __getattr__(name: str) -> Any:
@@ -57,6 +59,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs only; nothing is imported at run
     from cst_bayes.abstraction import Abstraction, AbstractionLibrary, load_abstraction
     from cst_bayes.config import CSTConfig, MergeConfig
     from cst_bayes.demonstration import Demonstration
+    from cst_bayes.distributed.api import segment_files
     from cst_bayes.errors import (
         ConfigError,
         CSTError,

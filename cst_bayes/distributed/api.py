@@ -111,7 +111,8 @@ def segment_files(
         workers: worker processes of the local cluster (ignored with ``client``).
         resume: skip the demonstrations whose ``STEM.json`` is in ``out_dir`` already.
         with_merge: as in :func:`~cst_bayes.segmentation.pipeline.segment`.
-        progress: called with the number of demonstrations just finished (``tqdm.update``).
+        progress: called with the number of demonstrations just finished (``tqdm.update``);
+            on resume, first with the number finished before.
 
     Returns:
         A pandas DataFrame with columns ``demo, start, end, abstraction, n, log_evidence``, one
@@ -164,6 +165,8 @@ def segment_files(
                     rows.extend(_rows_of(out / f"{f.stem}.json"))
             todo = [f for f in files if f.stem not in done]
         write_manifest(out, manifest(False))
+    if progress is not None and done:
+        progress(len(done))  # a bar over all the inputs starts at what was done before
 
     if todo:
         with contextlib.ExitStack() as stack:
