@@ -21,7 +21,9 @@ single-process ones (same seeds, so the same chains). The peak resident memory o
 process is read after its run (``ru_maxrss``).
 
 Usage: ``python benchmarks/bench_segment_many.py [--n 10000] [--steps 1000] [--batch-size 64]
-[--workers 1 2]``. Prints a markdown table (paste it into ``benchmarks/README.md``).
+[--workers 1 2] [--memory-batches 16 64 256] [--memory-only]``; the memory table is the peak
+resident memory of a fresh process running one batch (a worker's footprint per task).
+Prints markdown tables (pasted into ``benchmarks/README.md``).
 """
 
 from __future__ import annotations
@@ -62,14 +64,51 @@ def _idle_rss_mib() -> float:
     return psutil.Process().memory_info().rss / 2**20
 
 
+_MEMORY_CODE = """
+import resource, sys
+from cst_bayes.distributed import demo_seed
+from cst_bayes.domains import synthetic
+from cst_bayes.segmentation.pipeline import segment_many
+B, T = int(sys.argv[1]), int(sys.argv[2])
+config = synthetic.piecewise_linear_config()
+idle = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+frames = [synthetic.piecewise_linear(T, seed=i)[0] for i in range(B)]
+segment_many(frames, config, keys=[demo_seed(0, str(i)) for i in range(B)])
+print(idle, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+"""
+
+
+def memory_table(batches: list[int], steps: int) -> None:
+    """Peak resident memory of a fresh process that runs one ``segment_many`` batch (what a
+    worker holds for one task, its imports and the compile included)."""
+    import subprocess
+
+    print()
+    print(f"Peak RSS of one process running one batch of {steps:,}-step demonstrations "
+          "(online, N = 120, M = 60):")
+    print()
+    print("| batch size | after imports (MiB) | peak (MiB) |")
+    print("|---:|---:|---:|")
+    for b in batches:
+        out = subprocess.run([sys.executable, "-c", _MEMORY_CODE, str(b), str(steps)],
+                             capture_output=True, text=True, check=True).stdout.split()
+        print(f"| {b} | {float(out[0]):,.0f} | {float(out[1]):,.0f} |", flush=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=10_000, help="demonstrations (default 10,000)")
     ap.add_argument("--steps", type=int, default=1_000, help="steps each (default 1,000)")
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--memory-batches", type=int, nargs="*", default=[],
+                    help="also measure one process's peak memory for these batch sizes")
+    ap.add_argument("--memory-only", action="store_true", help="only the memory table")
     args = ap.parse_args(argv)
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
+    if args.memory_only:
+        memory_table(args.memory_batches or [16, 64, 256], args.steps)
+        return 0
 
     import jax
     import numpy as np
@@ -151,6 +190,8 @@ def main(argv=None) -> int:
     if 1 in tput and 2 in tput:
         print()
         print(f"Scaling efficiency (2 workers / (2 x 1 worker)): {tput[2] / (2 * tput[1]):.2f}")
+    if args.memory_batches:
+        memory_table(args.memory_batches, args.steps)
     return 0
 
 
