@@ -85,6 +85,14 @@ def test_expand_inputs_dirs_globs_and_collisions(tmp_path):
         expand_inputs([tmp_path / "d", tmp_path / "e"])
 
 
+def test_segment_many_wants_one_key_per_demonstration():
+    from cst_bayes.segmentation.pipeline import segment_many
+
+    frames = [synthetic.piecewise_linear(50, seed=i)[0] for i in range(2)]
+    with pytest.raises(ConfigError, match="1 keys for 2 demonstrations"):
+        segment_many(frames, CONFIG, keys=[3])
+
+
 def test_import_and_help_do_not_load_dask():
     code = ("import sys\nimport cst_bayes, cst_bayes.distributed\nfrom cst_bayes.cli import main\n"
             "rc = main(['--help'])\n"
