@@ -11,9 +11,10 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from cst_bayes import plugins
-from cst_bayes.errors import ConfigError, PluginError
+from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.precision import float64
 
 __all__ = ["SegmentModel", "load_model"]
@@ -119,6 +120,50 @@ class SegmentModel:
         return cls()
 
     # -- provided ---------------------------------------------------------------------------
+    target_shape: tuple[int, ...] = ()
+    """Shape of one step's target ``r_t``: ``()`` for a scalar reward (the default); a model
+    of vector targets (``mniw``) sets ``(d,)``."""
+
+    def targets_of(self, demo: Any) -> np.ndarray:
+        """The per-step targets this model regresses, read from a demonstration.
+
+        The default is the reward column, ``(T,)``; a model of vector targets overrides it to
+        read its own columns (``(T,) + target_shape``). :meth:`AbstractionLibrary.prepare
+        <cst_bayes.AbstractionLibrary.prepare>` stores the result as ``SegmentationData.reward``.
+        """
+        return demo.rewards
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The model options that rebuild this model through :meth:`from_config`.
+
+        The default lists the public attributes (the hyperparameters, scikit-learn's
+        ``get_params`` convention), tuples as lists so that the table is TOML; override it when
+        the constructor's keys differ from the attributes.
+        """
+        return {k: list(v) if isinstance(v, tuple) else v
+                for k, v in sorted(vars(self).items()) if not k.startswith("_")}
+
+    def _checked_data(self, phi: Any, reward: Any) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """``phi`` ``(n, m)`` and ``reward`` ``(n,) + target_shape`` as float64, or a
+        :class:`~cst_bayes.errors.DemonstrationError` naming the argument and the shapes."""
+        out = []
+        for name, x in (("phi", phi), ("reward", reward)):
+            arr = np.asarray(x)
+            if arr.dtype.kind not in "biuf":
+                raise DemonstrationError(f"{type(self).__name__}: {name} must be a real numeric "
+                                         f"array, got dtype {arr.dtype}")
+            if not np.all(np.isfinite(arr)):
+                raise DemonstrationError(f"{type(self).__name__}: {name} holds NaN or inf")
+            out.append(arr.astype(np.float64))
+        phi, reward = out
+        want = (phi.shape[0] if phi.ndim else None, *self.target_shape)
+        if phi.ndim != 2 or reward.shape != want:
+            raise DemonstrationError(
+                f"{type(self).__name__}: phi must be (n, m) and reward (n,) + target_shape "
+                f"{self.target_shape}; got phi {phi.shape} and reward {reward.shape}")
+        return jnp.asarray(phi), jnp.asarray(reward)
+
     @float64
     def update_many(self, stats: Any, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
         """Apply :meth:`update` over rows of ``phi`` ``(n, m)`` and ``reward`` ``(n,)``."""
@@ -131,9 +176,14 @@ class SegmentModel:
 
     @float64
     def stats_of(self, phi: jnp.ndarray, reward: jnp.ndarray) -> Any:
-        """Statistics of one segment given its features ``(n, m)`` and rewards ``(n,)``."""
-        phi = jnp.asarray(phi, dtype=jnp.float64)
-        return self.update_many(self.init(phi.shape[1]), phi, jnp.asarray(reward, jnp.float64))
+        """Statistics of one segment given its features ``(n, m)`` and rewards ``(n,)``
+        (``(n,) + target_shape`` for vector targets).
+
+        Raises:
+            DemonstrationError: a wrong shape or dtype, or a NaN or inf value.
+        """
+        phi, reward = self._checked_data(phi, reward)
+        return self.update_many(self.init(phi.shape[1]), phi, reward)
 
 
 def load_model(name: str) -> type[SegmentModel]:
