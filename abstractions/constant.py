@@ -17,6 +17,9 @@ class Constant(Abstraction):
     [[1.0], [1.0]]
     """
 
+    example_config = {"name": "kit", "columns": []}
+    """What ``cst-bayes check-plugin`` builds it from."""
+
     def __init__(self, name: str, columns: Sequence[str] = (), motor: str | None = None) -> None:
         super().__init__(name, columns, motor)
 

@@ -30,6 +30,10 @@ class Fourier(ScaledBasis):
     [[1.0, 1.0, 1.0], [1.0, 0.0, -1.0]]
     """
 
+    example_config = {"name": "kit", "columns": ["a", "b"], "order": 2,
+                      "ranges": [[0.0, 1.0], [-2.0, 3.0]]}
+    """What ``cst-bayes check-plugin`` builds it from."""
+
     def __init__(
         self,
         name: str,

@@ -240,6 +240,25 @@ class BayesLinear(SegmentModel):
         return self._log_evidence(m, a.logdet + b.logdet, y, n_a + n_b)
 
     # -- oracles and posteriors --------------------------------------------------------------
+    example_config = {"delta": 0.5, "u": 2.0, "v": 3.0, "gamma": 0.7}
+    """Options :mod:`cst_bayes.testing` and ``cst-bayes check-plugin bayes_linear`` use."""
+
+    def batch_stats(self, phi: jnp.ndarray, reward: jnp.ndarray) -> BayesLinearStats:
+        """The statistics recomputed from a segment's data in one pass, without the running
+        updates (a pure function): the oracle of :mod:`cst_bayes.testing`'s
+        incremental-versus-batch property. ``phi`` ``(n, m)``, ``reward`` ``(n,)``."""
+        phi, reward = jnp.asarray(phi), jnp.asarray(reward)
+        n, m = phi.shape
+        g = self.gamma
+        age = jnp.arange(n - 1, -1, -1.0)  # t - i for i = 0..n-1, t = n - 1
+        w = g**age
+        R = jnp.triu(g ** jnp.maximum(age[:, None] - age[None, :], 0.0)) @ reward  # Eq. 13's R
+        A = phi.T @ phi
+        L = jnp.linalg.cholesky(A + self.delta * jnp.eye(m))
+        return BayesLinearStats(A=A, P=jsl.cho_solve((L, True), jnp.eye(m)),
+                                logdet=2.0 * jnp.sum(jnp.log(jnp.diag(L))), b=phi.T @ R,
+                                z=w @ phi, tr1=jnp.sum(w * w), tr2=w @ R, sum_r2=R @ R)
+
     def direct_log_evidence(self, phi: jnp.ndarray, targets: jnp.ndarray) -> jnp.ndarray:
         """Eq. 12 recomputed from data in O(n m^2 + m^3): features ``(n, m)``, targets ``(n,)``."""
         phi = jnp.asarray(phi, jnp.float64)

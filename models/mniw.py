@@ -266,11 +266,12 @@ class MNIW(SegmentModel):
         return self._log_evidence(m, logdet, S, sum(ns))
 
     # -- oracles and posteriors --------------------------------------------------------------
-    @float64
     def batch_stats(self, phi: jnp.ndarray, reward: jnp.ndarray) -> MNIWStats:
-        """The statistics recomputed from a segment's data in one pass (no running updates):
-        the oracle of :mod:`cst_bayes.testing`'s incremental-versus-batch property."""
-        phi, reward = self._checked_data(phi, reward)
+        """The statistics recomputed from a segment's data in one pass (no running updates),
+        a pure function: the oracle of :mod:`cst_bayes.testing`'s incremental-versus-batch
+        property. ``phi`` ``(n, m)``, ``reward`` ``(n, d)``."""
+        phi = jnp.asarray(phi)
+        reward = jnp.reshape(jnp.asarray(reward), (phi.shape[0], len(self.targets)))
         n, m = phi.shape
         g = self.gamma
         age = jnp.arange(n - 1, -1, -1.0)  # t - i for i = 0..n-1, t = n - 1

@@ -16,6 +16,10 @@ from cst_bayes import Abstraction, ConfigError, SegmentModel
 class Radial(Abstraction):
     """Gaussian bumps over the first state variable, plus a constant."""
 
+    example_config = {"name": "bumps", "columns": ["x"], "centres": [0.0, 0.5, 1.0],
+                      "width": 0.3}
+    """What ``cst-bayes check-plugin radial`` builds it from."""
+
     def __init__(self, name, columns, motor=None, centres=(0.0, 1.0), width=1.0):
         super().__init__(name, columns, motor)
         if width <= 0:
@@ -42,8 +46,17 @@ class GaussStats(NamedTuple):
 class KnownNoiseRegression(SegmentModel):
     """y = Phi w + N(0, s2), w ~ N(0, t2 I), regressing the reward signal (gamma = 0)."""
 
+    example_config = {"s2": 0.5, "t2": 4.0}
+    """What ``cst-bayes check-plugin known_noise_regression`` builds it from."""
+    separate_is_sum = True
+    """Eq. 15 is the sum of the two evidences: no parameter is shared (the noise is known)."""
+
     def __init__(self, s2=1.0, t2=10.0):
         self.s2, self.t2 = float(s2), float(t2)
+
+    def batch_stats(self, phi, reward):
+        """The statistics from the data in one pass (the kit compares ``update`` with it)."""
+        return GaussStats(phi.T @ phi, phi.T @ reward, reward @ reward)
 
     @classmethod
     def from_config(cls, table):
