@@ -276,8 +276,15 @@ class AbstractionLibrary:
         return out
 
     @float64
-    def prepare(self, demo: Demonstration) -> SegmentationData:
-        """Everything a detector needs from ``demo``, as arrays."""
+    def prepare(self, demo: Demonstration, model: Any = None) -> SegmentationData:
+        """Everything a detector needs from ``demo``, as arrays.
+
+        Args:
+            demo: the demonstration.
+            model: the segment model, whose :meth:`~cst_bayes.SegmentModel.targets_of` gives
+                the targets (``reward``: the reward column by default, the ``targets``
+                columns for ``mniw``); None means the reward column.
+        """
         allowed = self.allowed(demo)
         forced = np.zeros(demo.num_steps, dtype=bool)
         if demo.motor is not None:
@@ -285,7 +292,8 @@ class AbstractionLibrary:
             forced[1:] = modes[1:] != modes[:-1]
         return SegmentationData(
             phi=self.features(demo),
-            reward=jnp.asarray(demo.rewards, dtype=jnp.float64),
+            reward=jnp.asarray(demo.rewards if model is None else model.targets_of(demo),
+                               dtype=jnp.float64),
             allowed=jnp.asarray(allowed),
             forced=jnp.asarray(forced),
             valid=jnp.ones(demo.num_steps, dtype=bool),

@@ -108,7 +108,8 @@ class MergeConfig:
         order: basis order of the merge statistics (the paper: 5th or 3rd order Fourier); it
             replaces ``order`` in every abstraction that has one.
         model_options: the merge model's hyperparameters (its own noise prior and ``delta``;
-            ``gamma`` defaults to the segmentation's, since both regress the same returns).
+            ``gamma`` and ``targets`` default to the segmentation's, since both regress the same
+            targets).
         alignment_variance: variance of the isotropic Gaussians of the alignment bias, in the
             abstraction's scaled state space; None switches the bias off.
         wait_tolerance: a segment whose abstraction state moves less than this (max absolute
@@ -334,8 +335,9 @@ class CSTConfig:
         from cst_bayes.segment_model import load_model
 
         opts = dict(self.merge_settings.model_options)
-        if "gamma" in self.model_options and "gamma" not in opts:
-            opts["gamma"] = self.model_options["gamma"]
+        for key in ("gamma", "targets"):  # the merge model regresses the same targets
+            if key in self.model_options and key not in opts:
+                opts[key] = self.model_options[key]
         try:
             return load_model(self.model).from_config(opts)
         except (ConfigError, PluginError) as exc:

@@ -217,7 +217,7 @@ def segment(
     library = config.build_library() if library is None else library
     model = config.build_model() if model is None else model
     merge_library, merge_model = _merge_builders(config, library, with_merge)
-    data = with_log_bias(library.prepare(demo), log_bias, demo.name)
+    data = with_log_bias(library.prepare(demo, model), log_bias, demo.name)
     merge_phi = None if merge_library is None else merge_library.features(demo)
     result = run_detector(model, data, config, method=method, key=seed, progress=progress)
     return chain_from_result(result, data, library, model, method, config, demo.name,
@@ -244,7 +244,7 @@ def segment_many(
         raise DemonstrationError("segment_many: no demonstrations given")
     library, model = config.build_library(), config.build_model()
     merge_library, merge_model = _merge_builders(config, library, with_merge)
-    datas = [library.prepare(d) for d in demos]
+    datas = [library.prepare(d, model) for d in demos]
     if method == "exact":
         results = [exact_map_segmentation(model, d, config.p) for d in datas]
     else:

@@ -157,9 +157,9 @@ class SegmentationPosterior:
     @float64
     def from_config(cls, config, demo, **kw) -> SegmentationPosterior:
         """The posterior of ``demo`` under a :class:`~cst_bayes.CSTConfig`'s model and library."""
-        library = config.build_library()
-        data = library.prepare(demo)
-        return cls.compute(data, config.build_model(), config.p, names=library.names, **kw)
+        library, model = config.build_library(), config.build_model()
+        data = library.prepare(demo, model)
+        return cls.compute(data, model, config.p, names=library.names, **kw)
 
     # -- derived -----------------------------------------------------------------------------
     @property

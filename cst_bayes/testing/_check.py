@@ -98,8 +98,9 @@ def assert_close(prop: str, sizes: str, what: str, got: Any, want: Any, atol: fl
     i = int(np.argmax(np.where(bad, np.inf, diff)))
     gi, wi = float(g.reshape(-1)[i]), float(w.reshape(-1)[i])
     err = float(diff.reshape(-1)[i]) if not bad.any() else float("nan")
-    where = "" if g.ndim == 0 else f" at index {tuple(int(k) for k in np.unravel_index(i, g.shape))}"
+    index = tuple(int(k) for k in np.unravel_index(i, g.shape))
+    where = "" if g.ndim == 0 else f" at index {index}"
     if bad.any() or err > tol:
-        fail(prop, sizes, f"{what}{where}: got {gi:.17g}, expected {wi:.17g}, |diff| = {err:.3g} > "
-                          f"tolerance {tol:.3g} (atol {atol:g}, rtol {rtol:g})")
+        fail(prop, sizes, f"{what}{where}: got {gi:.17g}, expected {wi:.17g}, |diff| = "
+                          f"{err:.3g} > tolerance {tol:.3g} (atol {atol:g}, rtol {rtol:g})")
     return f"{what}: max |diff| {err:.2g} <= {tol:.2g}"

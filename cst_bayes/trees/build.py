@@ -95,7 +95,7 @@ def _with_merge_stats(chain: SkillChain, demo: Demonstration, library, model) ->
         pos = s.end
     if pos < demo.num_steps:
         tiling.append((pos, demo.num_steps, 0))
-    stats = segment_stats(model, library.features(demo), demo.rewards, tiling)
+    stats = segment_stats(model, library.features(demo), model.targets_of(demo), tiling)
     return [dataclasses.replace(s, merge_stats=stats[i]) for s, i in zip(segs, index, strict=True)]
 
 
