@@ -14,8 +14,7 @@ import pandas as pd
 import pytest
 from scipy.stats import multivariate_t
 
-from cst_bayes import CSTConfig, ConfigError, DemonstrationError, MergeConfig, SkillChain
-from cst_bayes import segment
+from cst_bayes import ConfigError, CSTConfig, DemonstrationError, MergeConfig, SkillChain, segment
 from cst_bayes.domains import synthetic
 from cst_bayes.returns import truncated_returns
 from models.bayes_linear import BayesLinear

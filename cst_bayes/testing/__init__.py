@@ -103,9 +103,13 @@ def _label(plugin: Any) -> str:
 
 def parametrize_with_checks(plugins: list[Any]):
     """A ``pytest.mark.parametrize`` over ``(plugin, check)``: one test id per property,
-    ``"<Class>-<property>"``. A skipped property is reported as a pytest skip."""
+    ``"<Class>-<property>"`` (``<Class>#k`` when a class appears more than once). A property
+    that does not apply raises :class:`CheckSkipped`, which pytest reports as a skip."""
     import pytest
 
-    params = [pytest.param(p, c, id=f"{_label(p)}-{c.name}")
-              for p in plugins for c in checks_for(p)]
+    labels = [_label(p) for p in plugins]
+    labels = [f"{lab}#{labels[:i].count(lab)}" if labels.count(lab) > 1 else lab
+              for i, lab in enumerate(labels)]
+    params = [pytest.param(p, c, id=f"{lab}-{c.name}")
+              for p, lab in zip(plugins, labels, strict=True) for c in checks_for(p)]
     return pytest.mark.parametrize("plugin, check", params)

@@ -153,8 +153,13 @@ def jittable(abstraction, rng) -> str:
     fn = jax.jit(counted)
     a, b = _states(abstraction, rng), _states(abstraction, rng)
     sizes = _sizes(abstraction)
-    out = assert_close(prop, sizes, "jit features vs eager", np.asarray(fn(jnp.asarray(a))),
-                       _features(abstraction, a), 0.0, REL_JIT)
+    try:
+        jitted = np.asarray(fn(jnp.asarray(a)))
+    except Exception as exc:  # a host-side conversion, Python control flow on values, ...
+        fail(prop, sizes, f"features cannot be jitted: {type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0]}")
+    out = assert_close(prop, sizes, "jit features vs eager", jitted, _features(abstraction, a),
+                       0.0, REL_JIT)
     fn(jnp.asarray(b))
     if traces[0] != 1:
         fail(prop, sizes, f"features traced {traces[0]} times for equal shapes, expected 1")

@@ -121,12 +121,16 @@ def jit_vmap_no_retrace(model, rng) -> str:
     init = jax.jit(counted("init", model.init), static_argnums=0)
     update = jax.jit(counted("update", model.update))
     evidence = jax.jit(counted("log_evidence", model.log_evidence))
-    s0 = init(M)
-    init(M)
-    s1 = update(s0, jnp.asarray(phi[0]), jnp.asarray(reward[0]))
-    s2 = update(s1, jnp.asarray(phi[1]), jnp.asarray(reward[1]))
-    evidence(s1, jnp.asarray(1))
-    evidence(s2, jnp.asarray(2))
+    try:
+        s0 = init(M)
+        init(M)
+        s1 = update(s0, jnp.asarray(phi[0]), jnp.asarray(reward[0]))
+        s2 = update(s1, jnp.asarray(phi[1]), jnp.asarray(reward[1]))
+        evidence(s1, jnp.asarray(1))
+        evidence(s2, jnp.asarray(2))
+    except Exception as exc:  # host-side conversions, Python control flow on values, ...
+        fail(prop, sizes, f"init/update/log_evidence cannot be jitted: {type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0]}")
     for name, count in traces.items():
         if count != 1:
             fail(prop, sizes, f"{name} traced {count} times for equal shapes, expected 1 "
