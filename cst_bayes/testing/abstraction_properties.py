@@ -110,6 +110,10 @@ def out_of_range_rejected_unless_clip(abstraction, rng) -> str:
                 if column not in str(exc):
                     fail(prop, sizes, f"column {column!r} = {value:g} outside [{lo:g}, {hi:g}] "
                                       f"raised an error that does not name the column: {exc}")
+            except Exception as exc:
+                fail(prop, sizes, f"column {column!r} = {value:g} outside [{lo:g}, {hi:g}] "
+                                  f"raised {type(exc).__name__}({exc}), expected a "
+                                  "DemonstrationError naming the column")
             else:
                 fail(prop, sizes, f"column {column!r} = {value:g} outside its declared range "
                                   f"[{lo:g}, {hi:g}] was accepted (expected a "
