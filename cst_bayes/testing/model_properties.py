@@ -82,6 +82,27 @@ def _stats(model, phi, reward):
 
 
 @functools.cache
+def _prefix_fn(model):
+    """``(phi, reward) -> (stats after every step, stacked; log_evidence after every step)``,
+    one scan and one compile for all the prefixes of a segment."""
+
+    def run(phi, reward):
+        def body(s, xs):
+            s = model.update(s, *xs)
+            return s, s
+
+        _, stacked = jax.lax.scan(body, model.init(phi.shape[1]), (phi, reward))
+        n = jnp.arange(1, phi.shape[0] + 1)
+        return stacked, jax.vmap(model.log_evidence)(stacked, n)
+
+    return jax.jit(run)
+
+
+def _prefixes(model, phi, reward):
+    return _prefix_fn(model)(jnp.asarray(phi, jnp.float64), jnp.asarray(reward, jnp.float64))
+
+
+@functools.cache
 def _ev_fn(model):
     return jax.jit(model.log_evidence)
 
@@ -147,8 +168,8 @@ def jit_vmap_no_retrace(model, rng) -> str:
     out = [assert_close(prop, sizes, "jit log_evidence vs eager", float(evidence(s2, 2)),
                         eager, 0.0, REL_JIT)]
     B = 4
-    stats = [model.stats_of(jnp.asarray(phi[:k + 1]), jnp.asarray(reward[:k + 1]))
-             for k in range(B)]
+    stacked, _ = _prefixes(model, phi[:B], reward[:B])
+    stats = [jax.tree.map(lambda x, k=k: x[k], stacked) for k in range(B)]
     batch = jax.tree.map(lambda *xs: jnp.stack(xs), *stats)
     ph, rw = jnp.asarray(phi[B:2 * B]), jnp.asarray(reward[B:2 * B])
     upd = jax.vmap(model.update)(batch, ph, rw)
@@ -171,11 +192,11 @@ def incremental_matches_batch(model, rng) -> str:
         raise CheckSkipped(f"{prop}: the model declares no batch_stats(phi, reward)")
     # batch_stats must be a pure (jittable) function: one compile per prefix length
     phi, reward = _data(model, rng)
-    update, batch = jax.jit(model.update), jax.jit(batch_stats)
-    stats = model.init(M)
+    batch = jax.jit(batch_stats)
+    stacked, _ = _prefixes(model, phi, reward)
     worst_field, worst_ev = 0.0, 0.0
     for t in range(N):
-        stats = update(stats, jnp.asarray(phi[t]), jnp.asarray(reward[t]))
+        stats = jax.tree.map(lambda x, t=t: x[t], stacked)
         ref = batch(jnp.asarray(phi[:t + 1]), jnp.asarray(reward[:t + 1]))
         sizes = _sizes(model, n=t + 1)
         fields = getattr(ref, "_fields", None) or [str(i) for i in range(len(_leaves(ref)))]
@@ -200,12 +221,11 @@ def zero_padding_invariance(model, rng) -> str:
     padded = np.concatenate([phi, np.zeros((N, PAD))], axis=1)
     sizes = _sizes(model, pad=PAD)
     worst = 0.0
-    for t in (1, 2, N // 2, N):
-        a = _ev(model, _stats(model, phi[:t], reward[:t]), t)
-        b = _ev(model, _stats(model, padded[:t], reward[:t]), t)
-        assert_close(prop, sizes, f"log_evidence of {t} steps, padded vs not", b, a,
-                     TOL_STATS, TOL_STATS)
-        worst = max(worst, abs(a - b))
+    _, plain_ev = _prefixes(model, phi, reward)
+    _, pad_ev = _prefixes(model, padded, reward)
+    assert_close(prop, sizes, "log_evidence after every step, padded vs not", pad_ev, plain_ev,
+                 TOL_STATS, TOL_STATS)
+    worst = float(np.max(np.abs(np.asarray(pad_ev) - np.asarray(plain_ev))))
     h = N // 2
 
     def merged_and_separate(x):
@@ -280,13 +300,25 @@ def _nodes(count: int) -> tuple[np.ndarray, np.ndarray]:
     return np.tan(theta), 0.5 * np.pi * w / np.cos(theta) ** 2
 
 
-def _integral(logp, k: int, count: int) -> float:
+def _grid(k: int, count: int) -> tuple[np.ndarray, np.ndarray]:
     r, w = _nodes(count)
     grids = np.meshgrid(*([r] * k), indexing="ij")
-    points = jnp.asarray(np.stack([g.reshape(-1) for g in grids], axis=1))
+    points = np.stack([g.reshape(-1) for g in grids], axis=1)
     weights = functools.reduce(lambda a, b: np.multiply.outer(a, b).reshape(-1), [w] * k)
-    values = np.asarray(jax.jit(jax.vmap(logp))(points))
-    return float(np.sum(weights * np.exp(values)))
+    return points, weights
+
+
+def _integrals(logp, k: int, counts: tuple[int, ...]) -> list[float]:
+    """The tensor Gauss-Legendre integrals of ``exp(logp)`` over R^k at each node count, all
+    points evaluated in one vmapped call (one compile)."""
+    grids = [_grid(k, c) for c in counts]
+    values = np.asarray(jax.jit(jax.vmap(logp))(jnp.asarray(np.concatenate([p for p, _ in
+                                                                            grids]))))
+    out, lo = [], 0
+    for points, weights in grids:
+        out.append(float(np.sum(weights * np.exp(values[lo:lo + len(points)]))))
+        lo += len(points)
+    return out
 
 
 @float64
@@ -308,7 +340,7 @@ def evidence_integrates_to_one(model, rng) -> str:
             return model.log_evidence(model.update_many(model.init(M), phi,
                                                         x.reshape((n, *shape))), n)
 
-        coarse, fine = _integral(logp, k, 300), _integral(logp, k, 600)
+        coarse, fine = _integrals(logp, k, (300, 600))
         if not abs(fine - coarse) <= CONVERGED:
             raise CheckSkipped(f"{prop} [{sizes}]: the quadrature did not converge (300 nodes: "
                                f"{coarse:.10g}, 600: {fine:.10g}); tails too heavy or scale "
