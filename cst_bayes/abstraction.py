@@ -49,6 +49,8 @@ class Abstraction:
     It may override ``check_states(states)`` (host-side, NumPy) to reject values its basis cannot
     represent, raising :class:`~cst_bayes.errors.DemonstrationError` naming column, row and value.
 
+    :func:`cst_bayes.testing.check_abstraction` checks the contract (``docs/plugins.md``).
+
     Register the class under the ``cst_bayes.abstractions`` entry-point group; a config then uses
     it by name (``basis = "radial"``) and every key other than ``name``, ``columns``, ``motor``
     and ``basis`` is passed to ``__init__``.

@@ -40,7 +40,12 @@ class SegmentModel:
 
     Models must be invariant to zero-padded feature columns (a library pads every abstraction
     to its largest ``m``): the evidence of ``[phi, 0]`` must equal that of ``phi``.
-    :meth:`update_many` and :meth:`stats_of` are provided.
+    :meth:`update_many`, :meth:`stats_of`, :attr:`config` (the options that rebuild the model,
+    from its public attributes), :attr:`target_shape` (``()``: a scalar reward per step) and
+    :meth:`targets_of` (the reward column) are provided; a model of vector targets overrides
+    the last two (``mniw``). :func:`cst_bayes.testing.check_segment_model` checks all of this
+    (``docs/plugins.md`` lists the properties and the optional hooks ``batch_stats``,
+    ``gamma``, ``separate_is_sum`` and ``example_config``).
 
     Example: the mean of the reward signal (gamma = 0) with known noise variance ``s2`` and a
     N(0, ``t2``) prior, ignoring the features; a changepoint model for a piecewise-constant
