@@ -219,3 +219,17 @@ def test_tree_merging_with_vector_targets():
                              config.merge)
     assert [[s.demo for s in node.segments] for node in forest.nodes.values()] == [["a", "b"],
                                                                                    ["c"]]
+
+
+@pytest.mark.slow
+def test_segment_many_batches_vector_targets():
+    """The vmapped online detector pads (T, 2) targets like (T,) rewards: each demonstration
+    of the batch finds its true changepoints within 2 steps."""
+    from cst_bayes import segment_many
+
+    config = _policy_config()
+    runs = [synthetic.point_robot(seed=s) for s in (0, 1)]
+    chains = segment_many([config.demonstration(f, f"d{i}") for i, (f, _) in enumerate(runs)],
+                          config)
+    for chain, (_, truth) in zip(chains, runs, strict=True):
+        assert all(min(abs(c - s) for c in chain.changepoints) <= 2 for s, _, _ in truth[1:])
