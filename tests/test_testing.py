@@ -30,8 +30,9 @@ HERE = Path(__file__).parent
 
 
 def _load(path: Path, name: str):
-    """Import a test package from its file without putting it on sys.path (so that its entry
-    points stay invisible to the other tests)."""
+    """Import a test package from its file under a private module name, without putting it on
+    sys.path: its entry points stay invisible to the other tests, and the module that
+    tests/test_plugins.py imports by its real name stays its own."""
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
@@ -39,8 +40,8 @@ def _load(path: Path, name: str):
     return module
 
 
-thirdparty = _load(HERE / "plugins" / "cst_thirdparty" / "__init__.py", "cst_thirdparty")
-broken = _load(HERE / "broken_plugins" / "cst_broken" / "__init__.py", "cst_broken")
+thirdparty = _load(HERE / "plugins" / "cst_thirdparty" / "__init__.py", "_kit_cst_thirdparty")
+broken = _load(HERE / "broken_plugins" / "cst_broken" / "__init__.py", "_kit_cst_broken")
 
 PLUGINS = [
     BayesLinear(**BayesLinear.example_config),
