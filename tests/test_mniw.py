@@ -43,6 +43,23 @@ def _sequential_t(phi, Y, delta, nu, psi):
     return total
 
 
+def _evidence_after_every_step(model, phi, reward):
+    """log_evidence of every prefix of the segment, from one jitted scan of ``update``."""
+    import jax
+    import jax.numpy as jnp
+
+    def body(s, xs):
+        s = model.update(s, *xs)
+        return s, s
+
+    @jax.jit
+    def run(phi, reward):
+        _, stacked = jax.lax.scan(body, model.init(phi.shape[1]), (phi, reward))
+        return jax.vmap(model.log_evidence)(stacked, jnp.arange(1, phi.shape[0] + 1))
+
+    return np.asarray(run(jnp.asarray(phi), jnp.asarray(reward)))
+
+
 @pytest.mark.parametrize("seed", range(5))
 @pytest.mark.parametrize("gamma", [0.0, 0.6, 1.0])
 def test_one_target_equals_bayes_linear(seed, gamma):
@@ -56,10 +73,9 @@ def test_one_target_equals_bayes_linear(seed, gamma):
     import jax
 
     with jax.enable_x64(True):
-        for t in range(1, n + 1):
-            a = float(ours.log_evidence(ours.stats_of(phi[:t], r[:t, None]), t))
-            b = float(ref.log_evidence(ref.stats_of(phi[:t], r[:t]), t))
-            assert abs(a - b) <= 1e-10, (t, a, b)
+        a = _evidence_after_every_step(ours, phi, r[:, None])
+        b = _evidence_after_every_step(ref, phi, r)
+        assert np.max(np.abs(a - b)) <= 1e-10, (a, b)
         h = 11
         oa, ob = ours.stats_of(phi[:h], r[:h, None]), ours.stats_of(phi[h:], r[h:, None])
         ra, rb = ref.stats_of(phi[:h], r[:h]), ref.stats_of(phi[h:], r[h:])
