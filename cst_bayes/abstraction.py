@@ -49,6 +49,8 @@ class Abstraction:
     It may override ``check_states(states)`` (host-side, NumPy) to reject values its basis cannot
     represent, raising :class:`~cst_bayes.errors.DemonstrationError` naming column, row and value.
 
+    :func:`cst_bayes.testing.check_abstraction` checks the contract (``docs/plugins.md``).
+
     Register the class under the ``cst_bayes.abstractions`` entry-point group; a config then uses
     it by name (``basis = "radial"``) and every key other than ``name``, ``columns``, ``motor``
     and ``basis`` is passed to ``__init__``.
@@ -276,8 +278,15 @@ class AbstractionLibrary:
         return out
 
     @float64
-    def prepare(self, demo: Demonstration) -> SegmentationData:
-        """Everything a detector needs from ``demo``, as arrays."""
+    def prepare(self, demo: Demonstration, model: Any = None) -> SegmentationData:
+        """Everything a detector needs from ``demo``, as arrays.
+
+        Args:
+            demo: the demonstration.
+            model: the segment model, whose :meth:`~cst_bayes.SegmentModel.targets_of` gives
+                the targets (``reward``: the reward column by default, the ``targets``
+                columns for ``mniw``); None means the reward column.
+        """
         allowed = self.allowed(demo)
         forced = np.zeros(demo.num_steps, dtype=bool)
         if demo.motor is not None:
@@ -285,7 +294,8 @@ class AbstractionLibrary:
             forced[1:] = modes[1:] != modes[:-1]
         return SegmentationData(
             phi=self.features(demo),
-            reward=jnp.asarray(demo.rewards, dtype=jnp.float64),
+            reward=jnp.asarray(demo.rewards if model is None else model.targets_of(demo),
+                               dtype=jnp.float64),
             allowed=jnp.asarray(allowed),
             forced=jnp.asarray(forced),
             valid=jnp.ones(demo.num_steps, dtype=bool),
