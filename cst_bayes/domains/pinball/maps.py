@@ -89,6 +89,15 @@ class MapArrays(NamedTuple):
         radius: the ball's radius.
         drag: velocity factor after each step.
         stddev: ``(2,)`` thrust noise standard deviations.
+        edge_obstacle: ``(F,)`` obstacle of each of the ``F`` real edges, flattened in
+            (obstacle, edge) order; ``edge_p0``, ``edge_d``, ``edge_a``, ``edge_normal``: those
+            edges' ``p0``, ``d``, ``a``, ``normal``.
+        cell_edges: ``(G*G, K)`` the edges (flat indices, in order) that a ball starting a step
+            in grid cell ``g`` can touch during that step (:func:`candidate_edges`), padded.
+        cell_mask: ``(G*G, K)`` real entries of ``cell_edges``.
+        cell_same: ``(G*G, K, K)`` ``[g, k, l]``: entry ``l`` comes before entry ``k`` and is an
+            edge of the same obstacle.
+        cell_parallel: ``(G*G, K, K)`` ``cell_same`` and the two edges exactly parallel.
     """
 
     p0: np.ndarray
@@ -103,6 +112,20 @@ class MapArrays(NamedTuple):
     radius: np.ndarray
     drag: np.ndarray
     stddev: np.ndarray
+    edge_obstacle: np.ndarray
+    edge_p0: np.ndarray
+    edge_d: np.ndarray
+    edge_a: np.ndarray
+    edge_normal: np.ndarray
+    cell_edges: np.ndarray
+    cell_mask: np.ndarray
+    cell_same: np.ndarray
+    cell_parallel: np.ndarray
+
+    @property
+    def grid(self) -> int:
+        """``G``: the candidate grid has ``G x G`` cells over the unit square."""
+        return int(round(self.cell_edges.shape[0] ** 0.5))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,8 +163,9 @@ class PinballMap:
         """5 with the no-op, else 4 (actions 0..3: +x, +y, -x, -y; 4: no-op)."""
         return 5 if self.allow_noop else 4
 
-    def arrays(self) -> MapArrays:
-        """The padded arrays of :class:`MapArrays` (NumPy float64)."""
+    def arrays(self, grid: int = 25) -> MapArrays:
+        """The padded arrays of :class:`MapArrays` (NumPy float64), with a ``grid x grid``
+        candidate-edge index."""
         O = len(self.obstacles)
         E = max(len(p) for p in self.obstacles)
         p0 = np.zeros((O, E, 2))
@@ -171,9 +195,13 @@ class PinballMap:
                     parallel[o, j, k] = dirs[k][0] * dirs[j][1] == dirs[k][1] * dirs[j][0]
             bounds[o] = (min([1.0] + [x for x, _ in pts]), min([1.0] + [y for _, y in pts]),
                          max([0.0] + [x for x, _ in pts]), max([0.0] + [y for _, y in pts]))
+        eo, ej = np.nonzero(mask)
+        cells, cmask, same, par = candidate_edges(self, eo, ej, parallel, grid)
         return MapArrays(p0, d, a, normal, parallel, mask, bounds, np.array(self.target, float),
                          np.float64(self.target_radius), np.float64(self.radius),
-                         np.float64(self.drag), np.array(self.stddev, float))
+                         np.float64(self.drag), np.array(self.stddev, float),
+                         eo.astype(np.int32), p0[eo, ej], d[eo, ej], a[eo, ej], normal[eo, ej],
+                         cells, cmask, same, par)
 
     def with_starts(self, starts: Sequence[Sequence[float]]) -> PinballMap:
         """The same map with other start positions (validated)."""
@@ -193,6 +221,70 @@ class PinballMap:
                "target": {"location": list(self.target), "radius": self.target_radius},
                "obstacles": [{"points": p.tolist()} for p in self.obstacles]}
         return tomli_w.dumps(doc)
+
+
+def _segments_meet_boxes(p: np.ndarray, q: np.ndarray, lo: np.ndarray,
+                         hi: np.ndarray) -> np.ndarray:
+    """``(C, F)``: segment ``p[f] q[f]`` meets box ``[lo[c], hi[c]]`` (Liang-Barsky clipping,
+    vectorised)."""
+    d = (q - p)[None]  # (1, F, 2)
+    p = p[None]
+    lo, hi = lo[:, None], hi[:, None]  # (C, 1, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta = (lo - p) / d
+        tb = (hi - p) / d
+    flat = d == 0.0
+    inside = (p >= lo) & (p <= hi)
+    t_in = np.where(flat, -np.inf, np.minimum(ta, tb))
+    t_out = np.where(flat, np.inf, np.maximum(ta, tb))
+    t0 = np.maximum(0.0, t_in.max(axis=2))
+    t1 = np.minimum(1.0, t_out.min(axis=2))
+    return (t0 <= t1) & np.all(~flat | inside, axis=2)
+
+
+def candidate_edges(m: PinballMap, eo: np.ndarray, ej: np.ndarray, parallel: np.ndarray,
+                    grid: int):
+    """For each cell of a ``grid x grid`` partition of the unit square, the edges a ball that
+    starts a step in the cell can touch during the step.
+
+    A step moves the ball at most ``(step_duration + 1)`` inner moves (one bonus move) of
+    ``|v| radius / step_duration`` with ``|v| <= sqrt 2`` (both components are clipped to
+    [-1, 1] before moving, and bounces keep the speed), and a collision needs the edge within
+    ``radius`` of the ball (pynball-rl's tolerances add at most 1e-9 relative); so every edge
+    within ``radius + sqrt(2) radius (sd + 1) / sd + 1e-6`` of the cell is a candidate (tested
+    conservatively: the edge meets the cell grown by that margin on every side). The
+    simulator tests only these, in the original order, so its decisions are the brute-force
+    ones (tests/domains/test_pinball_sim.py checks both against pynball-rl).
+
+    Returns:
+        ``cell_edges, cell_mask, cell_same, cell_parallel`` of :class:`MapArrays`.
+    """
+    r = m.radius
+    margin = r + math.sqrt(2.0) * r * (m.step_duration + 1) / m.step_duration + 1e-6
+    h = 1.0 / grid
+    g = np.arange(grid) * h
+    gx, gy = np.meshgrid(g, g)  # row-major: cell index gy * grid + gx
+    lo = np.stack([gx.ravel(), gy.ravel()], axis=1) - margin
+    hi = lo + h + 2 * margin
+    p = np.array([m.obstacles[o][j] for o, j in zip(eo, ej, strict=True)])
+    q = np.array([m.obstacles[o][j - 1] for o, j in zip(eo, ej, strict=True)])
+    meets = _segments_meet_boxes(p, q, lo, hi)
+    lists = [np.nonzero(row)[0].tolist() for row in meets]
+    K = max(1, max(len(c) for c in lists))
+    C = len(lists)
+    cells = np.zeros((C, K), np.int32)
+    cmask = np.zeros((C, K), bool)
+    same = np.zeros((C, K, K), bool)
+    par = np.zeros((C, K, K), bool)
+    for g, near in enumerate(lists):
+        cells[g, :len(near)] = near
+        cmask[g, :len(near)] = True
+        for k, f in enumerate(near):
+            for l_, f2 in enumerate(near[:k]):
+                if eo[f2] == eo[f]:
+                    same[g, k, l_] = True
+                    par[g, k, l_] = parallel[eo[f], ej[f], ej[f2]]
+    return cells, cmask, same, par
 
 
 def map_path(name: str) -> Path:

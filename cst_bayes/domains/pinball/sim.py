@@ -92,10 +92,35 @@ def _on_edge(t):
     return _isclose(t, 0.0) | _isclose(t, 1.0) | ((t >= 0.0) & (t <= 1.0))
 
 
-def _edge_hits(m: MapArrays, x, y, vx, vy):
-    """``(O, E)`` edges that the ball collides with (heading towards and touching)."""
-    p0x, p0y = m.p0[..., 0], m.p0[..., 1]
-    dx, dy = m.d[..., 0], m.d[..., 1]
+class _Candidates(NamedTuple):
+    """The edges of the ball's cell, gathered once per step (``K`` entries)."""
+
+    p0: jax.Array      # (K, 2)
+    d: jax.Array       # (K, 2)
+    a: jax.Array       # (K,)
+    normal: jax.Array  # (K, 2)
+    box: jax.Array     # (K, 4) the bounding box of each entry's obstacle
+    mask: jax.Array    # (K,)
+    same: jax.Array    # (K, K)
+    parallel: jax.Array  # (K, K)
+
+
+def _candidates(m: MapArrays, x, y) -> _Candidates:
+    """The candidate edges of the cell holding ``(x, y)`` (:func:`~.maps.candidate_edges`)."""
+    G = m.grid
+    gx = jnp.clip(jnp.floor(x * G), 0, G - 1).astype(jnp.int32)
+    gy = jnp.clip(jnp.floor(y * G), 0, G - 1).astype(jnp.int32)
+    g = gy * G + gx
+    f = m.cell_edges[g]
+    return _Candidates(m.edge_p0[f], m.edge_d[f], m.edge_a[f], m.edge_normal[f],
+                       m.bounds[m.edge_obstacle[f]], m.cell_mask[g], m.cell_same[g],
+                       m.cell_parallel[g])
+
+
+def _edge_hits(c: _Candidates, r, x, y, vx, vy):
+    """``(K,)`` candidate edges that the ball collides with (heading towards and touching)."""
+    p0x, p0y = c.p0[:, 0], c.p0[:, 1]
+    dx, dy = c.d[:, 0], c.d[:, 1]
     # heading towards the edge's line
     at_rest = jnp.sqrt(vx * vx + vy * vy) == 0.0
     parallel = vx * dy == vy * dx
@@ -103,55 +128,52 @@ def _edge_hits(m: MapArrays, x, y, vx, vy):
     t_ray = ((p0x - x) * dy - dx * (p0y - y)) / jnp.where(parallel, 1.0, den)
     heading = at_rest | (~parallel & (t_ray > 0.0))
     # the circle meets the segment
-    r = m.radius
     qx, qy = p0x - x, p0y - y
     b = 2.0 * dx * qx + 2.0 * dy * qy
-    c = qx * qx + qy * qy - r * r
-    disc = b * b - 4.0 * m.a * c
-    touching = _isclose(c, 0.0)
+    cc = qx * qx + qy * qy - r * r
+    disc = b * b - 4.0 * c.a * cc
+    touching = _isclose(cc, 0.0)
     tangent = _isclose(disc, 0.0)
-    t_tan = (2.0 * c) / (-b)
+    t_tan = (2.0 * cc) / (-b)
     sq = jnp.sqrt(jnp.where(disc > 0.0, disc, 0.0))
-    t1 = (2.0 * c) / (-b + sq)
-    t2 = (2.0 * c) / (-b - sq)
+    t1 = (2.0 * cc) / (-b + sq)
+    t2 = (2.0 * cc) / (-b - sq)
     meets = touching | (tangent & _on_edge(t_tan)) | (
         ~tangent & (disc >= 0.0) & (_on_edge(t1) | _on_edge(t2)))
-    box = m.bounds
+    box = c.box
     near = ~((x + r < box[:, 0]) | (y + r < box[:, 1]) | (x - r > box[:, 2])
              | (y - r > box[:, 3]))
-    return m.mask & heading & meets & near[:, None]
+    return c.mask & heading & meets & near
 
 
-def _counted(m: MapArrays, hits):
-    """``(O, E)`` edges counted: in order, skipping an edge parallel to one already counted."""
-    E = hits.shape[1]
-    counted = []
-    for j in range(E):
-        if j == 0:
-            counted.append(hits[:, 0])
-            continue
-        prev = jnp.stack(counted, axis=1)  # (O, j)
-        clash = jnp.any(prev & m.parallel[:, j, :j], axis=1)
-        counted.append(hits[:, j] & ~clash)
-    return jnp.stack(counted, axis=1)
+def _counted(c: _Candidates, hits):
+    """``(K,)`` edges counted: in order, skipping one parallel to an earlier counted edge of the
+    same obstacle."""
+    K = hits.shape[0]
+    counted = [hits[0]]
+    for k in range(1, K):
+        prev = jnp.stack(counted)  # (k,)
+        counted.append(hits[k] & ~jnp.any(prev & c.parallel[k, :k]))
+    return jnp.stack(counted)
 
 
-def _inner(m: MapArrays, sd: int, i, carry):
+def _inner(m: MapArrays, c: _Candidates, sd: int, i, carry):
     """One inner step (move, collide, maybe goal) of a ball not yet done."""
     x, y, vx, vy, done = carry
     r = m.radius
     nx_ = x + vx * r / sd
     ny_ = y + vy * r / sd
-    counted = _counted(m, _edge_hits(m, nx_, ny_, vx, vy))
-    per_obstacle = jnp.sum(counted, axis=1)
-    colliding = per_obstacle >= 1
-    n_obstacles = jnp.sum(colliding)
-    o = jnp.argmax(colliding)
-    j = jnp.argmax(counted[o])
-    n = m.normal[o, j]
+    counted = _counted(c, _edge_hits(c, r, nx_, ny_, vx, vy))
+    # per entry: counted edges of its obstacle so far; the obstacle's first counted edge
+    earlier = jnp.any(c.same & counted[None, :], axis=1)
+    first = counted & ~earlier
+    per_obstacle = jnp.sum(c.same & counted[:, None], axis=0) + first  # at first entries
+    n_obstacles = jnp.sum(first)
+    k = jnp.argmax(first)
+    n = c.normal[k]
     dot = vx * n[0] + vy * n[1]
     rx, ry = vx - n[0] * 2.0 * dot, vy - n[1] * 2.0 * dot
-    corner = per_obstacle[o] > 1
+    corner = per_obstacle[k] > 1
     single = n_obstacles == 1
     reverse = (n_obstacles > 1) | (single & corner)
     reflect = single & ~corner
@@ -194,8 +216,9 @@ def step(m: MapArrays, sd: int, state, done, action, noise=None) -> StepOut:
     pvx = jnp.clip(vx + ix / 5.0, -1.0, 1.0)
     pvy = jnp.clip(vy + iy / 5.0, -1.0, 1.0)
     carry = (x, y, pvx, pvy, jnp.asarray(False))
+    cands = _candidates(m, x, y)
     x2, y2, vx2, vy2, goal = jax.lax.fori_loop(
-        0, sd, lambda i, c: _inner(m, sd, i, c), carry)
+        0, sd, lambda i, c: _inner(m, cands, sd, i, c), carry)
     vx2, vy2 = vx2 * m.drag, vy2 * m.drag
     reward = jnp.where(thrust, THRUST_REWARD, NOOP_REWARD) + jnp.where(goal, GOAL_REWARD, 0.0)
     new = jnp.stack([x2, y2, vx2, vy2])
@@ -236,15 +259,16 @@ class Pinball:
         self.map = pinball_map
         self.sd = int(pinball_map.step_duration)
         self._arrays = pinball_map.arrays()
-        sd = self.sd
         with jax.enable_x64(True):
-            arrays = jax.tree.map(jnp.asarray, self._arrays)
-        self._m = arrays
-        self._step = jax.jit(lambda s, d, a, z: step(arrays, sd, s, d, a, z))
-        self._step_batch = jax.jit(jax.vmap(lambda s, d, a, z: step(arrays, sd, s, d, a, z)))
-        self._rollout = jax.jit(lambda s, d, a, z: rollout(arrays, sd, s, d, a, z))
-        self._rollout_batch = jax.jit(
-            jax.vmap(lambda s, d, a, z: rollout(arrays, sd, s, d, a, z)))
+            self._m = jax.tree.map(jnp.asarray, self._arrays)
+        # the map is an argument, not a closed-over constant: XLA would constant-fold its
+        # broadcasts against the batch (seconds of compile time per batch size)
+        self._step = jax.jit(step, static_argnums=1)
+        self._step_batch = jax.jit(jax.vmap(step, in_axes=(None, None, 0, 0, 0, 0)),
+                                   static_argnums=1)
+        self._rollout = jax.jit(rollout, static_argnums=1)
+        self._rollout_batch = jax.jit(jax.vmap(rollout, in_axes=(None, None, 0, 0, 0, 0)),
+                                      static_argnums=1)
 
     @classmethod
     def from_name(cls, name: str) -> Pinball:
@@ -265,7 +289,7 @@ class Pinball:
     def step(self, state, action, done=False, noise=None) -> StepOut:
         """One step of one ball."""
         z = jnp.zeros(2) if noise is None else jnp.asarray(noise, float)
-        return self._step(jnp.asarray(state, float), jnp.asarray(done),
+        return self._step(self._m, self.sd, jnp.asarray(state, float), jnp.asarray(done),
                           jnp.asarray(action, jnp.int32), z)
 
     @float64
@@ -275,14 +299,14 @@ class Pinball:
         B = states.shape[0]
         done = jnp.zeros(B, bool) if done is None else jnp.asarray(done)
         z = jnp.zeros((B, 2)) if noise is None else jnp.asarray(noise, float)
-        return self._step_batch(states, done, jnp.asarray(actions, jnp.int32), z)
+        return self._step_batch(self._m, self.sd, states, done, jnp.asarray(actions, jnp.int32), z)
 
     @float64
     def rollout(self, state, actions, done=False, noise=None) -> StepOut:
         """``T`` steps of one ball along ``actions`` ``(T,)``; outputs stacked over steps."""
         actions = jnp.asarray(actions, jnp.int32)
         z = jnp.zeros((actions.shape[0], 2)) if noise is None else jnp.asarray(noise, float)
-        return self._rollout(jnp.asarray(state, float), jnp.asarray(done), actions, z)
+        return self._rollout(self._m, self.sd, jnp.asarray(state, float), jnp.asarray(done), actions, z)
 
     @float64
     def rollout_batch(self, states, actions, done=None, noise=None) -> StepOut:
@@ -292,4 +316,4 @@ class Pinball:
         B, T = actions.shape
         done = jnp.zeros(B, bool) if done is None else jnp.asarray(done)
         z = jnp.zeros((B, T, 2)) if noise is None else jnp.asarray(noise, float)
-        return self._rollout_batch(states, done, actions, z)
+        return self._rollout_batch(self._m, self.sd, states, done, actions, z)
