@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 
+import jax
 import numpy as np
 import pandas as pd
 
@@ -152,9 +153,14 @@ def plan(sim: Pinball, start: int = 0, seed: int = 0, width: int = 256,
     scale = np.array([cell, cell, vcell, vcell])
     for _ in range(max_levels):
         N = len(frontier)
-        states = np.repeat(frontier, A, axis=0)
-        acts = np.tile(np.arange(A), N)
+        # one batch shape for every level (padded with copies of the first node), so the
+        # batched rollout compiles once
+        padded = np.concatenate([frontier, np.repeat(frontier[:1], width - N, axis=0)])
+        states = np.repeat(padded, A, axis=0)
+        acts = np.tile(np.arange(A), width)
         out = sim.rollout_batch(states, np.repeat(acts[:, None], hold, axis=1))
+        out = jax.tree.map(lambda v: np.asarray(v)[:N * A], out)
+        acts = acts[:N * A]
         expanded += N
         done = np.asarray(out.done)  # (N*A, hold)
         if done.any():
