@@ -141,7 +141,8 @@ def test_corner_and_multi_collisions_were_exercised():
     path = map_path("hard")
     # start next to the lower-right corner and push +x, +y (y grows downwards in the render)
     sim_start = [0.96, 0.96]
-    actions = np.array(([0] * 6 + [1] * 6) * 50 + list(np.random.default_rng(5).integers(0, 5, 400)))
+    tail = np.random.default_rng(5).integers(0, 5, 400)
+    actions = np.array(([0] * 6 + [1] * 6) * 50 + list(tail))
     ref, rew, done, zs, counts, raised = _oracle(path, sim_start, actions, 0)
     out = Pinball(load_map(path)).rollout(np.array([*sim_start, 0.0, 0.0]), actions[:len(ref)])
     assert np.abs(np.asarray(out.state) - ref).max() <= TOL

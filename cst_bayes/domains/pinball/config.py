@@ -5,7 +5,9 @@
   basis over the four state variables (``2^4 = 16`` functions), noise prior sigma_v^2 = 15^2
   with beta_v = 1e-4, gamma = 1, weight-prior precision delta = 1e-4 (errata 2).
 * One abstraction (``ball``: x, y, xdot, ydot); no abstraction library.
-* Merging: the full 3rd-order Fourier basis (``4^4 = 256`` functions) with the same priors.
+* Merging: the full 3rd-order Fourier basis (``4^4 = 256`` functions), delta = 1e-4, and an
+  informative noise prior (:data:`MERGE_PRIOR`: sigma_v^2 = 15^2, beta_v = 1000) in place of
+  the flat one (:data:`PAPER_MERGE_PRIOR`), with which no pair merges.
 * Alignment bias: isotropic Gaussians of variance 0.5^2 at the first demonstration's
   changepoint states, in the abstraction's *scaled* state space (each column mapped to [0, 1]
   by its declared range: x and y are already board units in [0, 1]; velocities are declared
@@ -36,7 +38,8 @@ from typing import Any
 
 from cst_bayes.config import CSTConfig, MergeConfig
 
-__all__ = ["SEGMENTATION", "MERGE", "RANGES", "ALIGNMENT_VARIANCE", "pinball_config"]
+__all__ = ["SEGMENTATION", "MERGE", "MERGE_PRIOR", "PAPER_MERGE_PRIOR", "RANGES",
+           "ALIGNMENT_VARIANCE", "pinball_config"]
 
 SEGMENTATION: dict[str, Any] = {
     "expected_length": 100.0, "max_particles": 50, "resample_to": 30,
@@ -47,9 +50,20 @@ SEGMENTATION: dict[str, Any] = {
 ALIGNMENT_VARIANCE = 0.5**2
 """Variance of the alignment bias's isotropic Gaussians (scaled state space)."""
 
-MERGE: dict[str, Any] = {"order": 3, "delta": 1e-4, "sigma2_v": 15.0**2, "beta_v": 1e-4,
+PAPER_MERGE_PRIOR: dict[str, float] = {"sigma2_v": 15.0**2, "beta_v": 1e-4}
+"""The segmentation's noise prior, which Section 5.2 implies for merging too (it names no other).
+Measured on the seed-0 pairs 0 and 1: no pair merges, with or without the bias (the final skills'
+merged-minus-separate log evidence is about -85 nats): errata 9's flat-prior failure on
+noise-free simulated returns."""
+
+MERGE_PRIOR: dict[str, float] = {"sigma2_v": 15.0**2, "beta_v": 1000.0}
+"""The merge noise prior used: the same expected noise variance (15^2) held with confidence
+(beta_v = 1000 pseudo-observations), so that "merged" and "separate" are judged against the same
+noise level rather than each fitting its own (errata 9; the Red Room uses the same device)."""
+
+MERGE: dict[str, Any] = {"order": 3, "delta": 1e-4, **MERGE_PRIOR,
                          "alignment_variance": ALIGNMENT_VARIANCE}
-"""Merging: the 3rd-order Fourier basis; the segmentation's priors (Section 5.2 names no other)."""
+"""Merging: the 3rd-order Fourier basis, :data:`MERGE_PRIOR`, the alignment bias's variance."""
 
 RANGES = [[0.0, 1.0], [0.0, 1.0], [-1.5, 1.5], [-1.5, 1.5]]
 """Declared ranges of x, y, xdot, ydot."""

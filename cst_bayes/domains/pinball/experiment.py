@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MAP", "run", "demo_seed", "pair_forest", "merged"]
+__all__ = ["MAP", "run", "demo_seed", "pair_forest", "merged", "demo_segments", "initiation_sets",
+           "initiation_figure"]
 
 MAP = "hard_two_starts"
 """The instance (:mod:`.maps`; docs/pinball.md "The instance")."""
@@ -47,7 +48,7 @@ def _write(path: Path, data: str | bytes) -> None:
     atomic_write(path, data)
 
 
-def _segments(forest, name: str) -> list[tuple[int, int, int]]:
+def demo_segments(forest, name: str) -> list[tuple[int, int, int]]:
     """``(start, end, node id)`` of demonstration ``name``'s segments, in time order."""
     return sorted((ref.start, ref.end, node.id) for node in forest.nodes.values()
                   for ref in node.segments if ref.demo == name)
@@ -90,7 +91,7 @@ def _figures(out: Path, m, forest, frames, names) -> list[str]:
     fig, axes = plt.subplots(1, 3, figsize=(15, 5.3))
     for ax, frame, n in zip(axes[:2], frames, names, strict=True):
         draw_map(ax, m, starts=False)
-        segs = _segments(forest, n)
+        segs = demo_segments(forest, n)
         palette = plt.get_cmap("tab10")
         draw_trajectory(ax, frame[["x", "y"]].to_numpy(), segments=[(s, e) for s, e, _ in segs],
                         colors=[palette(i % 10) for i in range(len(segs))], lw=2)
@@ -98,7 +99,7 @@ def _figures(out: Path, m, forest, frames, names) -> list[str]:
     ax = axes[2]
     draw_map(ax, m, starts=False)
     for frame, n in zip(frames, names, strict=True):
-        segs = _segments(forest, n)
+        segs = demo_segments(forest, n)
         draw_trajectory(ax, frame[["x", "y"]].to_numpy(), segments=[(s, e) for s, e, _ in segs],
                         colors=[colors[i] for *_, i in segs], lw=2)
     ax.set_title(f"merged: {len(forest.nodes)} skills in {len(forest.trees)} tree(s)")
@@ -191,7 +192,7 @@ def run(out: str | Path = "out", pairs: int = 5, seed: int = 0,
         PlanningError: the expert could not reach the hole (before anything is written).
     """
     from cst_bayes.domains.pinball.config import pinball_config
-    from cst_bayes.domains.pinball.expert import distance_field, demonstrate
+    from cst_bayes.domains.pinball.expert import demonstrate, distance_field
     from cst_bayes.domains.pinball.maps import load_map
     from cst_bayes.domains.pinball.sim import Pinball
 
@@ -231,9 +232,9 @@ def run(out: str | Path = "out", pairs: int = 5, seed: int = 0,
             rows.append({"file": f"{n}.csv", "start": plays[k].start, "steps": plays[k].steps,
                          "return": plays[k].total_return, "seed": plays[k].seed,
                          "segments": [{"start": s, "end": e} for s, e, _ in
-                                      _segments(with_bias, n)],
+                                      demo_segments(with_bias, n)],
                          "segments_without_bias": [{"start": s, "end": e} for s, e, _ in
-                                                   _segments(without, n)]})
+                                                   demo_segments(without, n)]})
         pair_rows.append({"demos": [a, b], "merged_with_bias": merged(with_bias),
                           "merged_without_bias": merged(without),
                           "skills": len(with_bias.nodes),

@@ -159,7 +159,7 @@ def plan(sim: Pinball, start: int = 0, seed: int = 0, width: int = 256,
         states = np.repeat(padded, A, axis=0)
         acts = np.tile(np.arange(A), width)
         out = sim.rollout_batch(states, np.repeat(acts[:, None], hold, axis=1))
-        out = jax.tree.map(lambda v: np.asarray(v)[:N * A], out)
+        out = jax.tree.map(lambda v, n=N * A: np.asarray(v)[:n], out)
         acts = acts[:N * A]
         expanded += N
         done = np.asarray(out.done)  # (N*A, hold)

@@ -166,15 +166,15 @@ class PinballMap:
     def arrays(self, grid: int = 25) -> MapArrays:
         """The padded arrays of :class:`MapArrays` (NumPy float64), with a ``grid x grid``
         candidate-edge index."""
-        O = len(self.obstacles)
+        n_obs = len(self.obstacles)
         E = max(len(p) for p in self.obstacles)
-        p0 = np.zeros((O, E, 2))
-        d = np.zeros((O, E, 2))
-        a = np.zeros((O, E))
-        normal = np.zeros((O, E, 2))
-        parallel = np.zeros((O, E, E), bool)
-        mask = np.zeros((O, E), bool)
-        bounds = np.zeros((O, 4))
+        p0 = np.zeros((n_obs, E, 2))
+        d = np.zeros((n_obs, E, 2))
+        a = np.zeros((n_obs, E))
+        normal = np.zeros((n_obs, E, 2))
+        parallel = np.zeros((n_obs, E, E), bool)
+        mask = np.zeros((n_obs, E), bool)
+        bounds = np.zeros((n_obs, 4))
         for o, pts in enumerate(self.obstacles):
             pts = [(float(x), float(y)) for x, y in pts]
             n = len(pts)
@@ -335,7 +335,8 @@ def _number(field: str, value: Any, lo: float | None = None, hi: float | None = 
     if ok and hi is not None:
         ok = value < hi if strict else value <= hi
     if not ok:
-        rng = "" if lo is None else f" in {'(' if strict else '['}{lo}, {hi}{')' if strict else ']'}"
+        left, right = ("(", ")") if strict else ("[", "]")
+        rng = "" if lo is None else f" in {left}{lo}, {hi}{right}"
         raise PinballMapError(f"{field} must be a finite number{rng}, got {value!r}")
     return float(value)
 

@@ -32,8 +32,8 @@ ball leaves the unit square after a step; here the step's ``escaped`` flag is se
 cannot happen with the shipped maps' walls).
 
 Everything is a pure function of ``(MapArrays, state, action, noise)``; :class:`Pinball` jits and
-vmaps them for a map. Run under float64 (the wrapper methods are :func:`~cst_bayes.precision.float64`)
-for the oracle's numbers.
+vmaps them for a map. Run under float64 for the oracle's numbers (the wrapper methods are
+:func:`~cst_bayes.precision.float64`).
 
 >>> sim = Pinball.from_name("hard_two_starts")
 >>> s = sim.reset(0)
@@ -306,7 +306,8 @@ class Pinball:
         """``T`` steps of one ball along ``actions`` ``(T,)``; outputs stacked over steps."""
         actions = jnp.asarray(actions, jnp.int32)
         z = jnp.zeros((actions.shape[0], 2)) if noise is None else jnp.asarray(noise, float)
-        return self._rollout(self._m, self.sd, jnp.asarray(state, float), jnp.asarray(done), actions, z)
+        return self._rollout(self._m, self.sd, jnp.asarray(state, float), jnp.asarray(done),
+                             actions, z)
 
     @float64
     def rollout_batch(self, states, actions, done=None, noise=None) -> StepOut:
