@@ -37,9 +37,9 @@ vmaps them for a map. Run under float64 for the oracle's numbers (the wrapper me
 
 >>> sim = Pinball.from_name("hard_two_starts")
 >>> s = sim.reset(0)
->>> out = sim.step(s, 0)           # push right once
+>>> out = sim.step(s, 0)    # push right once: xdot 0.2, 20 moves of 0.2 * 0.015 / 20
 >>> [round(float(v), 6) for v in out.state], float(out.reward), bool(out.done)
-[0.06497, 0.95, 0.199, 0.0], -5.0, False
+([0.058, 0.95, 0.199, 0.0], -5.0, False)
 """
 
 from __future__ import annotations
