@@ -26,6 +26,11 @@ roots within ``math.isclose`` of 0 or 1 as the end points). An obstacle is skipp
 bounding square misses its bounding box. Edges are scanned in order; an edge exactly parallel to
 one already counted is not counted again.
 
+**Which edges are tested.** Only the candidates of the grid cell where the ball starts the step
+(:func:`~cst_bayes.domains.pinball.maps.candidate_edges`: every edge the ball could reach during
+the step, at most 8 of the hard map's 100), in the original (obstacle, edge) order, so every
+decision is the one the full scan makes; the full scan cost ~20x more per batched step.
+
 **After the goal** a ball is frozen: further steps return it unchanged with reward 0 and
 ``done`` still set (pynball-rl instead refuses to step until reset). pynball-rl raises when the
 ball leaves the unit square after a step; here the step's ``escaped`` flag is set instead (it
