@@ -11,8 +11,10 @@ into a folder:
 * ``summary.json``: ``{"demonstrations": [{"file", "start", "steps", "return", "segments":
   [{"start", "end"}]}], "pairs": [{"demos": [a, b], "merged_with_bias", "merged_without_bias",
   "skills"}], "trees": [tree JSON of each pair, with bias]}`` plus the settings and timings;
-  a demonstration's ``segments`` are those of the paper's procedure (with the bias), and
-  ``segments_without_bias`` those without it;
+  a demonstration's ``segments`` are its whole chain from the paper's procedure (with the
+  bias; :func:`chain_segments`), ``segments_without_bias`` the chain without it, and
+  ``excised_waits`` the chain's segments removed as wait skills before merging (here the
+  one-step segment of the final step into the hole, whose +10,000 starts a segment of its own);
 * ``tree{p}.json`` (with bias) and ``tree{p}_nobias.json``;
 * ``figure8.png`` (the map and pair 0), ``figure9.png`` (pair 0's chains and the merged
   assignment), ``figure10.png`` (pair 0's initiation sets over the map, in the tree's shape).
@@ -30,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MAP", "run", "demo_seed", "pair_forest", "merged", "demo_segments", "initiation_sets",
-           "initiation_figure"]
+__all__ = ["MAP", "run", "demo_seed", "pair_forest", "merged", "demo_segments", "chain_segments",
+           "initiation_sets", "initiation_figure"]
 
 MAP = "hard_two_starts"
 """The instance (:mod:`.maps`; docs/pinball.md "The instance")."""
@@ -52,6 +54,15 @@ def demo_segments(forest, name: str) -> list[tuple[int, int, int]]:
     """``(start, end, node id)`` of demonstration ``name``'s segments, in time order."""
     return sorted((ref.start, ref.end, node.id) for node in forest.nodes.values()
                   for ref in node.segments if ref.demo == name)
+
+
+def chain_segments(forest, name: str) -> list[tuple[int, int]]:
+    """``(start, end)`` of every segment of demonstration ``name``'s chain, in time order: the
+    skills' segments and the wait segments excised before merging (footnote 7), which tile the
+    demonstration."""
+    segs = [(s, e) for s, e, _ in demo_segments(forest, name)]
+    segs += [(w.start, w.end) for w in forest.excised if w.demo == name]
+    return sorted(segs)
 
 
 def merged(forest) -> bool:
@@ -231,10 +242,12 @@ def run(out: str | Path = "out", pairs: int = 5, seed: int = 0,
         for k, n in zip((a, b), names, strict=True):
             rows.append({"file": f"{n}.csv", "start": plays[k].start, "steps": plays[k].steps,
                          "return": plays[k].total_return, "seed": plays[k].seed,
-                         "segments": [{"start": s, "end": e} for s, e, _ in
-                                      demo_segments(with_bias, n)],
-                         "segments_without_bias": [{"start": s, "end": e} for s, e, _ in
-                                                   demo_segments(without, n)]})
+                         "segments": [{"start": s, "end": e} for s, e in
+                                      chain_segments(with_bias, n)],
+                         "segments_without_bias": [{"start": s, "end": e} for s, e in
+                                                   chain_segments(without, n)],
+                         "excised_waits": [{"start": w.start, "end": w.end}
+                                           for w in with_bias.excised if w.demo == n]})
         pair_rows.append({"demos": [a, b], "merged_with_bias": merged(with_bias),
                           "merged_without_bias": merged(without),
                           "skills": len(with_bias.nodes),
