@@ -59,7 +59,7 @@ def test_trees_end_to_end(tmp_path, capsys):
     assert pair["demos"] == [0, 1]
     assert isinstance(pair["merged_with_bias"], bool)
     assert isinstance(pair["merged_without_bias"], bool)
-    assert pair["skills"] == len(summary["trees"][0]["nodes"])
+    assert pair["skills"] == sum(len(t["skills"]) for t in summary["trees"][0]["trees"])
     for name in ("config.toml", "map.toml", "tree0.json", "tree0_nobias.json", "figure8.png",
                  "figure9.png", "figure10.png"):
         assert (out / name).stat().st_size > 0, name
