@@ -9,6 +9,10 @@ are JAX or NumPy arrays in float64 either way.
 Calling a plugin's pure functions directly (``model.log_evidence(...)``) runs in the caller's
 precision: they are meant to be traced inside the engine. Wrap such calls in
 ``with jax.enable_x64(True):`` when you make them yourself.
+
+The wrapper is also the library's one entry point into JAX, so it turns on the persistent
+compilation cache on the first call (:func:`cst_bayes.compile_cache.ensure`; a no-op after that,
+and never at import).
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from collections.abc import Callable
 from typing import TypeVar
 
 import jax
+
+from cst_bayes import compile_cache
 
 __all__ = ["float64"]
 
@@ -38,6 +44,7 @@ def float64(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        compile_cache.ensure()
         if jax.config.jax_enable_x64:
             return fn(*args, **kwargs)
         with jax.enable_x64(True):

@@ -5,6 +5,10 @@ Usage::
     cst-bayes segment DEMO.csv --config CFG.toml [--method online|exact] [--out OUT.json] ...
     cst-bayes tree DEMO.csv [DEMO.csv ...] --config CFG.toml --out TREE.json ...
     cst-bayes red-room [--seed S] [--demos N] [--out DIR] ...
+    cst-bayes [--cache-dir DIR | --no-cache] COMMAND ...
+
+Compiled code is kept in JAX's persistent compilation cache (:mod:`cst_bayes.compile_cache`):
+``--cache-dir`` moves it, ``--no-cache`` turns it off (or ``CST_BAYES_CACHE_DIR=DIR|off``).
 
 Every subcommand is an entry of the ``cst_bayes.commands`` entry-point group: a
 ``register(subparsers)`` function that adds its parser and sets ``func`` (``handler(args) ->
@@ -69,6 +73,12 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog=PROG, description="Constructing Skill Trees (Konidaris et al. "
                                                    "2012): segment demonstrations into skill "
                                                    "chains and trees.")
+    cache = parser.add_mutually_exclusive_group()
+    cache.add_argument("--cache-dir", metavar="DIR",
+                       help="JAX's persistent compilation cache (default: $CST_BAYES_CACHE_DIR, "
+                            "else the per-user cache directory, e.g. ~/.cache/cst_bayes/jax)")
+    cache.add_argument("--no-cache", action="store_true",
+                       help="do not read or write the persistent compilation cache")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND",
                                        parser_class=ArgumentParser)
     for register in _registrars():
@@ -90,4 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    from cst_bayes import compile_cache
+
+    compile_cache.configure(False if args.no_cache else args.cache_dir)
     return run_guarded(args.func, args)
