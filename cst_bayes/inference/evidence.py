@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cst_bayes.inference.buckets import bucket_count, bucket_length
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.pytree import broadcast, select
 from cst_bayes.precision import float64
@@ -128,16 +129,27 @@ def stacked_segment_stats(
 ) -> Any:
     """Like :func:`segment_stats`, but one pytree whose leaves have a leading segment axis."""
     T = phi.shape[0]
-    seg_id = np.zeros(T, np.int32)
-    model_id = np.zeros(T, np.int32)
-    is_start = np.zeros(T, bool)
-    is_end = np.zeros(T, bool)
+    # length and segment-count buckets: one compiled scan for similar demonstrations; the
+    # padding steps start and end no segment, so they change no segment's statistics
+    L, K = bucket_length(T), bucket_count(len(segments))
+    seg_id = np.zeros(L, np.int32)
+    model_id = np.zeros(L, np.int32)
+    is_start = np.zeros(L, bool)
+    is_end = np.zeros(L, bool)
     for k, (s, e, q) in enumerate(segments):
         seg_id[s:e], model_id[s:e] = k, q
         is_start[s], is_end[e - 1] = True, True
-    return _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
-                          jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end),
-                          len(segments))
+    phi, reward = np.asarray(phi), np.asarray(reward)
+    phi = np.pad(phi, [(0, L - T)] + [(0, 0)] * (phi.ndim - 1))
+    reward = np.pad(reward, (0, L - T))
+    buf = _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
+                         jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end), K)
+    return _first(buf, len(segments)) if K != len(segments) else buf
+
+
+@partial(jax.jit, static_argnums=1)
+def _first(tree, n: int):
+    return jax.tree.map(lambda x: x[:n], tree)
 
 
 @float64

@@ -29,6 +29,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from cst_bayes.inference.buckets import bucket_length, pad_steps
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import scan_evidence
 from cst_bayes.inference.result import MapSegmentation, backtrack
@@ -127,7 +128,14 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     >>> decode(result)
     [(0, 5, 0), (5, 10, 0)]
     """
-    _, best_pos, best_model, final = viterbi_tables(model, data, float(p))
+    T = int(data.phi.shape[0])
     T_valid = jnp.sum(data.valid).astype(jnp.int32)
-    starts, models, num = backtrack(best_pos, best_model, T_valid)
-    return MapSegmentation(final[T_valid - 1], starts, models, num, T_valid)
+    # a length bucket: similar lengths share one compiled pass; the rows of the trailing
+    # padding steps are never read (backtracking and ``final`` stop at T_valid)
+    padded = pad_steps(data, bucket_length(T))
+    _, best_pos, best_model, final = viterbi_tables(model, padded, float(p))
+    starts, models, num = _backtrack_jit(best_pos, best_model, T_valid)
+    return MapSegmentation(final[T_valid - 1], starts[:T], models[:T], num, T_valid)
+
+
+_backtrack_jit = jax.jit(backtrack)

@@ -67,6 +67,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.inference.buckets import bucket_length, pad_steps
 from cst_bayes.inference.data import SegmentationData, as_key
 from cst_bayes.inference.pytree import broadcast, select
 from cst_bayes.inference.resampling import load_resampler
@@ -331,10 +332,24 @@ def online_map_segmentation(model, data: SegmentationData, params: OnlineParams,
 
     Returns:
         A :class:`~cst_bayes.inference.result.MapSegmentation` (``K = T`` padded buffers).
+
+    The steps are padded to a length bucket (:mod:`cst_bayes.inference.buckets`) so that
+    demonstrations of similar length share one compiled scan; padding steps are skipped, so
+    the result is that of the unpadded run.
     """
     params.checked()
     _check_data(data)
-    return _segment_jit(model, params, data, as_key(key))
+    T = int(data.phi.shape[0])
+    out = _segment_jit(model, params, pad_steps(data, bucket_length(T)), as_key(key))
+    return cut_steps(out, T)
+
+
+def cut_steps(result: MapSegmentation, T: int, axis: int = 0) -> MapSegmentation:
+    """``result`` with its ``(T,)`` buffers (starts, models) cut back from a bucket to ``T``."""
+    if result.starts.shape[axis] == T:
+        return result
+    cut = (slice(None),) * axis + (slice(0, T),)
+    return result._replace(starts=result.starts[cut], models=result.models[cut])
 
 
 @float64
@@ -366,10 +381,12 @@ def online_map_segmentation_batch(
     if keys.shape[0] != B:
         raise DemonstrationError(f"online_map_segmentation_batch: got {keys.shape[0]} keys for "
                                  f"{B} demonstrations; pass one key per demonstration")
+    T = int(datas.phi.shape[1])
+    datas = pad_steps(datas, bucket_length(T), axis=1)
     devices = jax.local_devices()
     run = _many_jit(model, params)
     if len(devices) == 1:
-        return run(datas, keys)
+        return cut_steps(run(datas, keys), T, axis=1)
     n_dev = len(devices)
     extra = (-B) % n_dev
     if extra:
@@ -379,7 +396,7 @@ def online_map_segmentation_batch(
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     datas = jax.device_put(datas, sharding)
     keys = jax.device_put(keys, sharding)
-    out = run(datas, keys)
+    out = cut_steps(run(datas, keys), T, axis=1)
     return jax.tree.map(lambda x: x[:B], out) if extra else out
 
 
