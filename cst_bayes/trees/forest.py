@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -160,8 +161,21 @@ class SkillForest:
         """JSON: ``{"trees": [{"root", "skills": [{"id", "parent", "children",
         "abstraction", "n", "log_evidence", "segments": [{"demo", "start", "end"}],
         "merge_stats"}]}], "decisions", "excised_waits", "skills", "config"}``. Fitted skills
-        are summarised, not stored: refit them with :meth:`fit_skills`."""
-        return json.dumps(self.to_dict(with_stats), indent=1)
+        are summarised, not stored: refit them with :meth:`fit_skills`.
+
+        The document is indented, except each ``merge_stats`` value, written on one line:
+        indenting every number of the statistics made the file ~18 MB for the Red Room tree
+        and kept ``json`` on its pure-Python encoder (10 s); the parsed document is the same."""
+        doc = self.to_dict(with_stats)
+        compact: list[str] = []
+        for tree in doc["trees"]:
+            for skill in tree["skills"]:
+                if skill.get("merge_stats") is not None:
+                    compact.append(json.dumps(skill["merge_stats"]))
+                    skill["merge_stats"] = f"\x00merge_stats {len(compact) - 1}\x00"
+        text = json.dumps(doc, indent=1)
+        return re.sub(r'"\\u0000merge_stats (\d+)\\u0000"', lambda m: compact[int(m[1])],
+                      text)
 
     @classmethod
     def from_json(cls, text: str, model=None, demos: Iterable[Demonstration] = (),
