@@ -183,11 +183,16 @@ def _filter_step(model, params: OnlineParams, state: MapFilterState, x):
     def skip(state):
         return state, (jnp.int32(-1), jnp.int32(-1))
 
-    return jax.lax.cond(valid_t, partial(_valid_step, model, params, x), skip, state)
+    def valid(state):
+        new, row, _ = _valid_step(model, params, x, state, resample=True)
+        return new, row
+
+    return jax.lax.cond(valid_t, valid, skip, state)
 
 
-def _valid_step(model, params: OnlineParams, x, state: MapFilterState):
-    """One step of Figure 4 for every slot at once; returns the state and the table row."""
+def _valid_step(model, params: OnlineParams, x, state: MapFilterState, resample: bool = True):
+    """One step of Figure 4 for every slot at once; returns the state, the table row and the
+    scores (Eq. 10). With ``resample=False`` the caller resamples (the batched scan)."""
     phi_t, r_t, allowed_t, forced_t, _, bias_t = x
     Q, m = phi_t.shape
     parts = state.particles
@@ -226,21 +231,28 @@ def _valid_step(model, params: OnlineParams, x, state: MapFilterState):
     row = (pos[best], mdl[best])
 
     # filter down to M when N are alive; survivors keep their exact scores
-    resampler = load_resampler(params.resampler)
-
-    def resample(args):
-        alive, key = args
-        key, sub = jax.random.split(key)
-        return alive & resampler(sub, score, alive, params.resample_to), key
-
+    if not resample:
+        new = MapFilterState(
+            Particles(pos, mdl, prev_map, alive, stats), t + 1, map_next, log_map, state.key
+        )
+        return new, tuple(r.astype(jnp.int32) for r in row), score
     alive, key = jax.lax.cond(
-        jnp.sum(alive) >= params.max_particles, resample, lambda a: a, (alive, state.key)
+        jnp.sum(alive) >= params.max_particles, partial(_resample, params, score),
+        lambda a: a, (alive, state.key)
     )
 
     new = MapFilterState(
         Particles(pos, mdl, prev_map, alive, stats), t + 1, map_next, log_map, key
     )
-    return new, tuple(r.astype(jnp.int32) for r in row)
+    return new, tuple(r.astype(jnp.int32) for r in row), score
+
+
+def _resample(params: OnlineParams, score, args):
+    """The resampling branch: keep at most ``M`` live slots, advance the key."""
+    alive, key = args
+    key, sub = jax.random.split(key)
+    keep = load_resampler(params.resampler)(sub, score, alive, params.resample_to)
+    return alive & keep, key
 
 
 def _scan_filter(model, params: OnlineParams, state: MapFilterState, data: SegmentationData):
@@ -400,14 +412,54 @@ def online_map_segmentation_batch(
     return jax.tree.map(lambda x: x[:B], out) if extra else out
 
 
+def _batch_step(model, params: OnlineParams, states: MapFilterState, xs):
+    """One step of a batch of filters with the resampling branch outside the ``vmap``.
+
+    Under ``vmap`` a ``lax.cond`` becomes a ``select`` that runs both branches for every member
+    at every step; here the step runs vmapped without resampling, and the resampler runs (for
+    the whole batch, kept only where a member needs it) only on steps where some member does.
+    Each member's state, key included, changes exactly as in :func:`_filter_step`, so the
+    results equal those of the unbatched detector.
+    """
+    def one(state, x):
+        new, row, score = _valid_step(model, params, x, state, resample=False)
+        valid_t = x[4]
+        new = jax.tree.map(lambda a, b: jnp.where(valid_t, a, b), new, state)
+        row = tuple(jnp.where(valid_t, r, jnp.int32(-1)) for r in row)
+        need = valid_t & (jnp.sum(new.particles.alive) >= params.max_particles)
+        return new, row, score, need
+
+    new, rows, score, need = jax.vmap(one)(states, xs)
+
+    def resample_all(new):
+        alive, key = jax.vmap(lambda s, a, k: _resample(params, s, (a, k)))(
+            score, new.particles.alive, new.key)
+        alive = jnp.where(need[:, None], alive, new.particles.alive)
+        key = jnp.where(need, key, new.key)
+        return new._replace(particles=new.particles._replace(alive=alive), key=key)
+
+    new = jax.lax.cond(jnp.any(need), resample_all, lambda n: n, new)
+    return new, rows
+
+
+def _batch_impl(model, params: OnlineParams, datas: SegmentationData, keys) -> MapSegmentation:
+    B, T, Q, m = datas.phi.shape
+    states = jax.vmap(lambda k: _init_filter(model, params, m, Q, k))(keys)
+    xs = (datas.phi, datas.reward, datas.allowed, datas.forced, datas.valid, datas.log_bias)
+    xs = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), xs)  # time first, for the scan
+    states, (best_pos, best_model) = jax.lax.scan(partial(_batch_step, model, params), states, xs)
+    starts, models, k = jax.vmap(backtrack)(best_pos.T, best_model.T, states.t)
+    return MapSegmentation(states.log_map, starts, models, k, states.t)
+
+
 _MANY: dict[tuple[int, OnlineParams], Any] = {}
 
 
 def _many_jit(model, params: OnlineParams):
-    """One compiled ``vmap`` per (model, params); reused for every batch of equal shape."""
+    """One compiled batch scan per (model, params); reused for every batch of equal shape."""
     cache_key = (id(model), params)
     hit = _MANY.get(cache_key)
     if hit is None or hit[0] is not model:
-        fn = jax.jit(jax.vmap(partial(_segment_impl, model, params)))
+        fn = jax.jit(partial(_batch_impl, model, params))
         _MANY[cache_key] = hit = (model, fn)
     return hit[1]
