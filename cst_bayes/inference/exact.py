@@ -36,7 +36,7 @@ from cst_bayes.inference.result import MapSegmentation, backtrack
 from cst_bayes.inference.score import log_g, log_survival, next_changepoint_bias
 from cst_bayes.precision import float64
 
-__all__ = ["viterbi_step", "viterbi_tables", "exact_map_segmentation"]
+__all__ = ["viterbi_step", "viterbi_tables", "exact_map_segmentation", "BUCKET_MAX_STEPS"]
 
 
 def viterbi_step(map_values: jnp.ndarray, t, ev_t: jnp.ndarray, p: float, bias_next_t):
@@ -131,11 +131,16 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     T = int(data.phi.shape[0])
     T_valid = jnp.sum(data.valid).astype(jnp.int32)
     # a length bucket: similar lengths share one compiled pass; the rows of the trailing
-    # padding steps are never read (backtracking and ``final`` stop at T_valid)
-    padded = pad_steps(data, bucket_length(T))
+    # padding steps are never read (backtracking and ``final`` stop at T_valid). Only up to
+    # BUCKET_MAX_STEPS: the pass is O(T^2), so beyond it the padding (up to 13% more work)
+    # costs more than the compilation it saves (about 1 s)
+    padded = pad_steps(data, bucket_length(T)) if T <= BUCKET_MAX_STEPS else data
     _, best_pos, best_model, final = viterbi_tables(model, padded, float(p))
     starts, models, num = _backtrack_jit(best_pos, best_model, T_valid)
     return MapSegmentation(final[T_valid - 1], starts[:T], models[:T], num, T_valid)
 
 
 _backtrack_jit = jax.jit(backtrack)
+
+BUCKET_MAX_STEPS = 4096
+"""Demonstrations up to this length run the exact pass in a length bucket."""
