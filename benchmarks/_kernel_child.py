@@ -86,7 +86,7 @@ def main() -> None:
             from cst_bayes.inference import posterior as P
 
             t0 = time.perf_counter()
-            post = jax.block_until_ready(P.exact_posterior(model, data, CFG.p))
+            post = jax.block_until_ready(P.posterior_arrays(data, model, CFG.p))
             dt = time.perf_counter() - t0
             leaves = [np.asarray(x) for x in jax.tree.leaves(post)
                       if hasattr(x, "dtype") and np.issubdtype(np.asarray(x).dtype, np.floating)]
