@@ -50,22 +50,43 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     starts = jnp.arange(T)
     update = jax.vmap(jax.vmap(model.update, in_axes=(0, 0, None)), in_axes=(0, None, None))
     evidence = jax.vmap(jax.vmap(model.log_evidence, in_axes=(0, None)), in_axes=(0, 0))
+    # starts in blocks of Bk: at step t only the blocks holding a start s <= t are updated and
+    # scored (a fori_loop of t // Bk + 1 trips), half of the O(T^2) work of updating them all
+    Bk = min(EVIDENCE_BLOCK, T)
+    nb = -(-T // Bk)
+    Tp = nb * Bk
 
     def step(carry, t):
         stats, feasible, user = carry
-        active = starts <= t
-        stats = select(active, update(stats, data.phi[t], data.reward[t]), stats)
         cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
         feasible = jnp.where((starts == t)[:, None], data.allowed[t][None, :], cont)
-        ev = evidence(stats, (t + 1 - starts).astype(data.phi.dtype))
-        ev = jnp.where(active[:, None] & feasible, ev, -jnp.inf)
+
+        def block(b, acc):
+            stats, ev = acc
+            lo = b * Bk
+            st = jax.tree.map(lambda x: jax.lax.dynamic_slice_in_dim(x, lo, Bk, 0), stats)
+            s_idx = lo + jnp.arange(Bk)
+            st = select(s_idx <= t, update(st, data.phi[t], data.reward[t]), st)
+            e = evidence(st, (t + 1 - s_idx).astype(data.phi.dtype))
+            stats = jax.tree.map(lambda x, y: jax.lax.dynamic_update_slice_in_dim(x, y, lo, 0),
+                                 stats, st)
+            return stats, jax.lax.dynamic_update_slice_in_dim(ev, e, lo, 0)
+
+        ev0 = jnp.full((Tp, Q), -jnp.inf, data.phi.dtype)
+        stats, ev = jax.lax.fori_loop(0, t // Bk + 1, block, (stats, ev0))
+        ev = jnp.where((starts <= t)[:, None] & feasible, ev[:T], -jnp.inf)
         user, out = body(user, t, ev)
         return (stats, feasible, user), out
 
-    stats0 = broadcast(model.init(m), (T, Q))
+    stats0 = broadcast(model.init(m), (Tp, Q))
     feasible0 = jnp.zeros((T, Q), dtype=bool)
     (_, _, carry), outs = jax.lax.scan(step, (stats0, feasible0, init), jnp.arange(T))
     return carry, outs
+
+
+EVIDENCE_BLOCK = 256
+"""Starts per block of :func:`scan_evidence` (a block is updated once its first start is
+reached; smaller blocks skip more of the triangle's empty half but loop more often)."""
 
 
 def _emit_row(carry, t, ev):
