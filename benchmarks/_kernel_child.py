@@ -90,8 +90,8 @@ def main() -> None:
             dt = time.perf_counter() - t0
             leaves = [np.asarray(x) for x in jax.tree.leaves(post)
                       if hasattr(x, "dtype") and np.issubdtype(np.asarray(x).dtype, np.floating)]
-            out = {"seconds": dt, "check": [round(float(np.nansum(np.where(np.isfinite(x), x, 0))), 6)
-                                            for x in leaves]}
+            sums = [float(np.sum(np.where(np.isfinite(x), x, 0))) for x in leaves]
+            out = {"seconds": dt, "check": [round(x, 6) for x in sums]}
     else:
         raise SystemExit(f"unknown WHAT {WHAT!r}")
     print(json.dumps(out))

@@ -27,8 +27,8 @@ def main() -> None:
     print("|---|---:|---:|")
     for w in ("old", "new"):
         print(f"| {w} | {median(r[w], 'seconds'):.2f} | {median(r[w], 'steps_per_s'):,.0f} |")
-    print(f"\nnew/old throughput: {median(r['new'], 'steps_per_s') / median(r['old'], 'steps_per_s'):.2f}x;"
-          f" results identical: {same(r['old'], r['new'])}")
+    ratio = median(r["new"], "steps_per_s") / median(r["old"], "steps_per_s")
+    print(f"\nnew/old throughput: {ratio:.2f}x; results identical: {same(r['old'], r['new'])}")
 
 
 if __name__ == "__main__":

@@ -86,7 +86,8 @@ def test_exact_and_stats_compile_once_per_bucket():
             direct = model.init(data.phi.shape[-1])
             for t in range(s, e):
                 direct = model.update(direct, data.phi[t, q], data.reward[t])
-        last = jax.tree.map(lambda x, n=len(segs): x[n - 1], stats)
+        k = len(segs) - 1
+        last = jax.tree.map(lambda x: x[k], stats)  # noqa: B023 - used at once
         for a, b in zip(jax.tree.leaves(last), jax.tree.leaves(direct), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     assert tables._cache_size() - before <= 1
