@@ -51,7 +51,7 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     update = jax.vmap(jax.vmap(model.update, in_axes=(0, 0, None)), in_axes=(0, None, None))
     evidence = jax.vmap(jax.vmap(model.log_evidence, in_axes=(0, None)), in_axes=(0, 0))
     # starts in blocks of Bk: at step t only the blocks holding a start s <= t are updated and
-    # scored (a fori_loop of t // Bk + 1 trips), half of the O(T^2) work of updating them all
+    # scored (the others pass through a lax.cond), about half of the O(T^2) work
     Bk = min(EVIDENCE_BLOCK, T)
     nb = -(-T // Bk)
     Tp = nb * Bk
@@ -61,32 +61,36 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
         cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
         feasible = jnp.where((starts == t)[:, None], data.allowed[t][None, :], cont)
 
-        def block(b, acc):
-            stats, ev = acc
-            lo = b * Bk
-            st = jax.tree.map(lambda x: jax.lax.dynamic_slice_in_dim(x, lo, Bk, 0), stats)
-            s_idx = lo + jnp.arange(Bk)
+        def update_block(args):
+            st, b = args
+            s_idx = b * Bk + jnp.arange(Bk)
             st = select(s_idx <= t, update(st, data.phi[t], data.reward[t]), st)
-            e = evidence(st, (t + 1 - s_idx).astype(data.phi.dtype))
-            stats = jax.tree.map(lambda x, y: jax.lax.dynamic_update_slice_in_dim(x, y, lo, 0),
-                                 stats, st)
-            return stats, jax.lax.dynamic_update_slice_in_dim(ev, e, lo, 0)
+            return st, evidence(st, (t + 1 - s_idx).astype(data.phi.dtype))
 
-        ev0 = jnp.full((Tp, Q), -jnp.inf, data.phi.dtype)
-        stats, ev = jax.lax.fori_loop(0, t // Bk + 1, block, (stats, ev0))
+        def idle_block(args):
+            return args[0], jnp.full((Bk, Q), -jnp.inf, data.phi.dtype)
+
+        # a scan over the blocks writes each block in place (no copy of the whole table)
+        stats, ev = jax.lax.map(
+            lambda a: jax.lax.cond(a[1] <= t // Bk, update_block, idle_block, a),
+            (stats, jnp.arange(nb)))
+        ev = ev.reshape(Tp, Q)
         ev = jnp.where((starts <= t)[:, None] & feasible, ev[:T], -jnp.inf)
         user, out = body(user, t, ev)
         return (stats, feasible, user), out
 
-    stats0 = broadcast(model.init(m), (Tp, Q))
+    stats0 = broadcast(model.init(m), (nb, Bk, Q))
     feasible0 = jnp.zeros((T, Q), dtype=bool)
     (_, _, carry), outs = jax.lax.scan(step, (stats0, feasible0, init), jnp.arange(T))
     return carry, outs
 
 
-EVIDENCE_BLOCK = 256
-"""Starts per block of :func:`scan_evidence` (a block is updated once its first start is
-reached; smaller blocks skip more of the triangle's empty half but loop more often)."""
+EVIDENCE_BLOCK = 16384
+"""Starts per block of :func:`scan_evidence`. A block is updated only once its first start is
+reached, which skips up to half of the O(T^2) triangle, but each block costs a dispatch per step:
+measured on the shared 2-core machine (Viterbi, T = 5,000, one process), blocks of 256 took
+8.3 s, of 1,024 5.6 s, one block 3.5 s. So the default is one block up to 16,384 steps; the
+blocked layout is kept for longer inputs, where the skipped half grows with T."""
 
 
 def _emit_row(carry, t, ev):
