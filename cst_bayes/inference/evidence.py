@@ -68,7 +68,8 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
             return st, evidence(st, (t + 1 - s_idx).astype(data.phi.dtype))
 
         def idle_block(args):
-            return args[0], jnp.full((Bk, Q), -jnp.inf, data.phi.dtype)
+            ev_type = jax.eval_shape(update_block, args)[1]  # the model's evidence dtype
+            return args[0], jnp.full(ev_type.shape, -jnp.inf, ev_type.dtype)
 
         # a scan over the blocks writes each block in place (no copy of the whole table)
         stats, ev = jax.lax.map(
