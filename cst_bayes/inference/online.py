@@ -326,9 +326,12 @@ def finalize(state: OnlineState) -> MapSegmentation:
     best_model = jnp.concatenate(state.best_model)
     # padding rows (-1) may sit between chunks; backtracking reads only valid rows, so drop them
     valid = np.asarray(best_pos) >= 0
-    best_pos, best_model = best_pos[valid], best_model[valid]
+    best_pos, best_model = np.asarray(best_pos)[valid], np.asarray(best_model)[valid]
+    T = best_pos.shape[0]
+    pad = (0, bucket_length(T) - T)  # a length bucket: one compiled backtrack for similar T
+    best_pos, best_model = np.pad(best_pos, pad), np.pad(best_model, pad)
     starts, models, k = _backtrack_jit(best_pos, best_model, state.filter.t)
-    return MapSegmentation(state.filter.log_map, starts, models, k, state.filter.t)
+    return cut_steps(MapSegmentation(state.filter.log_map, starts, models, k, state.filter.t), T)
 
 
 @float64
