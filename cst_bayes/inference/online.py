@@ -67,6 +67,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.inference.buckets import bucket_length, pad_steps
 from cst_bayes.inference.data import SegmentationData, as_key
 from cst_bayes.inference.pytree import broadcast, select
 from cst_bayes.inference.resampling import load_resampler
@@ -182,11 +183,16 @@ def _filter_step(model, params: OnlineParams, state: MapFilterState, x):
     def skip(state):
         return state, (jnp.int32(-1), jnp.int32(-1))
 
-    return jax.lax.cond(valid_t, partial(_valid_step, model, params, x), skip, state)
+    def valid(state):
+        new, row, _ = _valid_step(model, params, x, state, resample=True)
+        return new, row
+
+    return jax.lax.cond(valid_t, valid, skip, state)
 
 
-def _valid_step(model, params: OnlineParams, x, state: MapFilterState):
-    """One step of Figure 4 for every slot at once; returns the state and the table row."""
+def _valid_step(model, params: OnlineParams, x, state: MapFilterState, resample: bool = True):
+    """One step of Figure 4 for every slot at once; returns the state, the table row and the
+    scores (Eq. 10). With ``resample=False`` the caller resamples (the batched scan)."""
     phi_t, r_t, allowed_t, forced_t, _, bias_t = x
     Q, m = phi_t.shape
     parts = state.particles
@@ -225,21 +231,28 @@ def _valid_step(model, params: OnlineParams, x, state: MapFilterState):
     row = (pos[best], mdl[best])
 
     # filter down to M when N are alive; survivors keep their exact scores
-    resampler = load_resampler(params.resampler)
-
-    def resample(args):
-        alive, key = args
-        key, sub = jax.random.split(key)
-        return alive & resampler(sub, score, alive, params.resample_to), key
-
+    if not resample:
+        new = MapFilterState(
+            Particles(pos, mdl, prev_map, alive, stats), t + 1, map_next, log_map, state.key
+        )
+        return new, tuple(r.astype(jnp.int32) for r in row), score
     alive, key = jax.lax.cond(
-        jnp.sum(alive) >= params.max_particles, resample, lambda a: a, (alive, state.key)
+        jnp.sum(alive) >= params.max_particles, partial(_resample, params, score),
+        lambda a: a, (alive, state.key)
     )
 
     new = MapFilterState(
         Particles(pos, mdl, prev_map, alive, stats), t + 1, map_next, log_map, key
     )
-    return new, tuple(r.astype(jnp.int32) for r in row)
+    return new, tuple(r.astype(jnp.int32) for r in row), score
+
+
+def _resample(params: OnlineParams, score, args):
+    """The resampling branch: keep at most ``M`` live slots, advance the key."""
+    alive, key = args
+    key, sub = jax.random.split(key)
+    keep = load_resampler(params.resampler)(sub, score, alive, params.resample_to)
+    return alive & keep, key
 
 
 def _scan_filter(model, params: OnlineParams, state: MapFilterState, data: SegmentationData):
@@ -313,9 +326,12 @@ def finalize(state: OnlineState) -> MapSegmentation:
     best_model = jnp.concatenate(state.best_model)
     # padding rows (-1) may sit between chunks; backtracking reads only valid rows, so drop them
     valid = np.asarray(best_pos) >= 0
-    best_pos, best_model = best_pos[valid], best_model[valid]
+    best_pos, best_model = np.asarray(best_pos)[valid], np.asarray(best_model)[valid]
+    T = best_pos.shape[0]
+    pad = (0, bucket_length(T) - T)  # a length bucket: one compiled backtrack for similar T
+    best_pos, best_model = np.pad(best_pos, pad), np.pad(best_model, pad)
     starts, models, k = _backtrack_jit(best_pos, best_model, state.filter.t)
-    return MapSegmentation(state.filter.log_map, starts, models, k, state.filter.t)
+    return cut_steps(MapSegmentation(state.filter.log_map, starts, models, k, state.filter.t), T)
 
 
 @float64
@@ -331,10 +347,24 @@ def online_map_segmentation(model, data: SegmentationData, params: OnlineParams,
 
     Returns:
         A :class:`~cst_bayes.inference.result.MapSegmentation` (``K = T`` padded buffers).
+
+    The steps are padded to a length bucket (:mod:`cst_bayes.inference.buckets`) so that
+    demonstrations of similar length share one compiled scan; padding steps are skipped, so
+    the result is that of the unpadded run.
     """
     params.checked()
     _check_data(data)
-    return _segment_jit(model, params, data, as_key(key))
+    T = int(data.phi.shape[0])
+    out = _segment_jit(model, params, pad_steps(data, bucket_length(T)), as_key(key))
+    return cut_steps(out, T)
+
+
+def cut_steps(result: MapSegmentation, T: int, axis: int = 0) -> MapSegmentation:
+    """``result`` with its ``(T,)`` buffers (starts, models) cut back from a bucket to ``T``."""
+    if result.starts.shape[axis] == T:
+        return result
+    cut = (slice(None),) * axis + (slice(0, T),)
+    return result._replace(starts=result.starts[cut], models=result.models[cut])
 
 
 @float64
@@ -366,10 +396,12 @@ def online_map_segmentation_batch(
     if keys.shape[0] != B:
         raise DemonstrationError(f"online_map_segmentation_batch: got {keys.shape[0]} keys for "
                                  f"{B} demonstrations; pass one key per demonstration")
+    T = int(datas.phi.shape[1])
+    datas = pad_steps(datas, bucket_length(T), axis=1)
     devices = jax.local_devices()
     run = _many_jit(model, params)
     if len(devices) == 1:
-        return run(datas, keys)
+        return cut_steps(run(datas, keys), T, axis=1)
     n_dev = len(devices)
     extra = (-B) % n_dev
     if extra:
@@ -379,18 +411,58 @@ def online_map_segmentation_batch(
     sharding = NamedSharding(mesh, PartitionSpec("batch"))
     datas = jax.device_put(datas, sharding)
     keys = jax.device_put(keys, sharding)
-    out = run(datas, keys)
+    out = cut_steps(run(datas, keys), T, axis=1)
     return jax.tree.map(lambda x: x[:B], out) if extra else out
+
+
+def _batch_step(model, params: OnlineParams, states: MapFilterState, xs):
+    """One step of a batch of filters with the resampling branch outside the ``vmap``.
+
+    Under ``vmap`` a ``lax.cond`` becomes a ``select`` that runs both branches for every member
+    at every step; here the step runs vmapped without resampling, and the resampler runs (for
+    the whole batch, kept only where a member needs it) only on steps where some member does.
+    Each member's state, key included, changes exactly as in :func:`_filter_step`, so the
+    results equal those of the unbatched detector.
+    """
+    def one(state, x):
+        new, row, score = _valid_step(model, params, x, state, resample=False)
+        valid_t = x[4]
+        new = jax.tree.map(lambda a, b: jnp.where(valid_t, a, b), new, state)
+        row = tuple(jnp.where(valid_t, r, jnp.int32(-1)) for r in row)
+        need = valid_t & (jnp.sum(new.particles.alive) >= params.max_particles)
+        return new, row, score, need
+
+    new, rows, score, need = jax.vmap(one)(states, xs)
+
+    def resample_all(new):
+        alive, key = jax.vmap(lambda s, a, k: _resample(params, s, (a, k)))(
+            score, new.particles.alive, new.key)
+        alive = jnp.where(need[:, None], alive, new.particles.alive)
+        key = jnp.where(need, key, new.key)
+        return new._replace(particles=new.particles._replace(alive=alive), key=key)
+
+    new = jax.lax.cond(jnp.any(need), resample_all, lambda n: n, new)
+    return new, rows
+
+
+def _batch_impl(model, params: OnlineParams, datas: SegmentationData, keys) -> MapSegmentation:
+    B, T, Q, m = datas.phi.shape
+    states = jax.vmap(lambda k: _init_filter(model, params, m, Q, k))(keys)
+    xs = (datas.phi, datas.reward, datas.allowed, datas.forced, datas.valid, datas.log_bias)
+    xs = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), xs)  # time first, for the scan
+    states, (best_pos, best_model) = jax.lax.scan(partial(_batch_step, model, params), states, xs)
+    starts, models, k = jax.vmap(backtrack)(best_pos.T, best_model.T, states.t)
+    return MapSegmentation(states.log_map, starts, models, k, states.t)
 
 
 _MANY: dict[tuple[int, OnlineParams], Any] = {}
 
 
 def _many_jit(model, params: OnlineParams):
-    """One compiled ``vmap`` per (model, params); reused for every batch of equal shape."""
+    """One compiled batch scan per (model, params); reused for every batch of equal shape."""
     cache_key = (id(model), params)
     hit = _MANY.get(cache_key)
     if hit is None or hit[0] is not model:
-        fn = jax.jit(jax.vmap(partial(_segment_impl, model, params)))
+        fn = jax.jit(partial(_batch_impl, model, params))
         _MANY[cache_key] = hit = (model, fn)
     return hit[1]
