@@ -167,7 +167,7 @@ def stacked_segment_stats(
         is_start[s], is_end[e - 1] = True, True
     phi, reward = np.asarray(phi), np.asarray(reward)
     phi = np.pad(phi, [(0, L - T)] + [(0, 0)] * (phi.ndim - 1))
-    reward = np.pad(reward, (0, L - T))
+    reward = np.pad(reward, [(0, L - T)] + [(0, 0)] * (reward.ndim - 1))
     buf = _segment_stats(model, jnp.asarray(phi), jnp.asarray(reward), jnp.asarray(seg_id),
                          jnp.asarray(model_id), jnp.asarray(is_start), jnp.asarray(is_end), K)
     return _first(buf, len(segments)) if K != len(segments) else buf
