@@ -116,6 +116,8 @@ class RedRoom:
     :func:`~cst_bayes.domains.red_room.controllers.run_controller`.
 
     Attributes:
+        V_MAX, W_MAX, HAND_MAX: the speed limits :meth:`step` clips actions to (class
+            attributes, the module's constants; a subclass world may set its own).
         recording: when True, :meth:`step` appends its row to :attr:`log`.
         sensing: when False the sensors are not updated (faster; the controllers do not need
             them): used while learning.
@@ -128,6 +130,10 @@ class RedRoom:
         pose: an explicit start pose (x cm, y cm, heading rad); overrides the perturbation.
         physics_hz: physics rate; must be a multiple of 8.
     """
+
+    V_MAX: float = V_MAX
+    W_MAX: float = W_MAX
+    HAND_MAX: float = HAND_MAX
 
     def __init__(self, seed: int = 0, noise: bool = True,
                  start_pose_noise: tuple[float, float] | None = DEFAULT_START_NOISE,
@@ -307,8 +313,8 @@ class RedRoom:
         if motor_mode == "torso":
             if a.shape != (2,):
                 raise ValueError(f"torso action must be (v, w), got {action!r}")
-            v = float(np.clip(a[0], -V_MAX, V_MAX))
-            w = float(np.clip(a[1], -W_MAX, W_MAX))
+            v = float(np.clip(a[0], -self.V_MAX, self.V_MAX))
+            w = float(np.clip(a[1], -self.W_MAX, self.W_MAX))
             self.robot.drive(v / 100, w)
             if arm_goal is not None:
                 d = np.asarray(arm_goal) - self.robot.hand_target
@@ -319,7 +325,7 @@ class RedRoom:
         elif motor_mode == "hand":
             if a.shape != (3,):
                 raise ValueError(f"hand action must be (dx, dy, dz), got {action!r}")
-            hand_v = np.clip(a, -HAND_MAX, HAND_MAX)
+            hand_v = np.clip(a, -self.HAND_MAX, self.HAND_MAX)
             self.robot.drive(0.0, 0.0)
             self.robot.set_hand_target(self.robot.hand_target + hand_v / 100 * dt)
         else:

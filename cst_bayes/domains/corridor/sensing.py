@@ -1,0 +1,207 @@
+"""Stereo-like sensing of the coloured markers at 8 Hz (Section 6.1 of the paper).
+
+For each colour ``c`` in purple, orange, yellow the robot senses
+
+* ``torso_{c}_dist``: planar distance (cm) from the torso centre to the marker;
+* ``torso_{c}_angle``: its bearing (rad) relative to the heading, positive to the left;
+* ``hand_{c}_dx``, ``hand_{c}_dy``, ``hand_{c}_dz``: marker minus hand (cm) in the robot frame
+  (x forwards, y left, z up): the 3-D differences of the hand abstractions;
+* ``{c}_visible``: 1 when the marker was measured this step.
+
+A marker is measured when it is inside the head's narrow field of view (:data:`FOV`, half
+width, fixed straight ahead: the uBot's cameras), within :data:`MAX_RANGE`, seen from in front
+of its surface and not occluded (a ray from the head). Two markers are purple (door and
+panel): the robot cannot tell them apart, and the purple features are those of the nearest
+purple marker in view.
+
+Noise is stereo-like: its standard deviation grows with the distance,
+``SIGMA_DIST[0] + SIGMA_DIST[1] * d`` for the distance ``d`` (cm), likewise for the angle and
+each hand difference (growing with the hand-to-marker distance). Measurements are then
+filtered by an exponential filter with gain :data:`FILTER_GAIN` per colour (Section 6.1: "computed
+at 8Hz and filtered"); the filter restarts from the raw measurement when a colour comes back
+into view or the purple one switches marker. A colour that is out of view holds its last
+filtered value (at reset, every colour gets one noisy measurement: a prior map).
+
+*Perceptual data loss* (:attr:`CorridorSensor.dropouts`): during the given step intervals the
+stereo matcher fails and nothing is measured: every colour holds its value, with
+``{c}_visible`` = 0. :func:`cst_bayes.domains.corridor.demos.data_loss` detects it.
+
+This module shares the Red Room's robot (head position, frames) and angle wrapping; its own
+sensor differs in the markers (colours, moving door marker, facing normals), the fixed head,
+the distance-growing noise and the filter, so it is a class of its own, not a Red Room sensor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cst_bayes.domains.corridor.world import COLOURS, MARKERS, DOOR_LINK, door_marker
+from cst_bayes.domains.red_room.client import Client
+from cst_bayes.domains.red_room.robot import CAMERA, Robot
+from cst_bayes.domains.red_room.room import ROOM_GROUP
+from cst_bayes.domains.red_room.sensing import wrap
+
+__all__ = ["FOV", "MAX_RANGE", "SIGMA_DIST", "SIGMA_ANGLE", "SIGMA_HAND", "FILTER_GAIN",
+           "feature_columns", "FEATURE_COLUMNS", "CorridorSensor", "marker_pose"]
+
+FOV = float(np.deg2rad(40.0))
+"""Half-width of the horizontal field of view (rad): a narrow stereo pair."""
+MAX_RANGE = 5.0
+"""Maximum sensing range (m)."""
+SIGMA_DIST = (0.4, 0.006)
+"""Distance noise: ``a + b d`` cm at ``d`` cm (1.6 cm at 2 m)."""
+SIGMA_ANGLE = (0.004, 0.00004)
+"""Angle noise: ``a + b d`` rad at ``d`` cm."""
+SIGMA_HAND = (0.3, 0.006)
+"""Hand-difference noise per axis: ``a + b |diff|`` cm."""
+FILTER_GAIN = 0.5
+"""Gain of the exponential filter (1: no filtering)."""
+FACING_MIN = 0.15
+"""A marker is seen only from in front: cos(viewing angle to its normal) above this."""
+RAY_STANDOFF = 0.02
+
+
+def feature_columns(colour: str) -> list[str]:
+    """The feature columns of one colour, in the order of the sensed vectors."""
+    return [f"torso_{colour}_dist", f"torso_{colour}_angle", f"hand_{colour}_dx",
+            f"hand_{colour}_dy", f"hand_{colour}_dz"]
+
+
+FEATURE_COLUMNS: list[str] = [c for col in COLOURS
+                              for c in (*feature_columns(col), f"{col}_visible")]
+"""Every sensed column, per colour: torso distance and angle, hand dx/dy/dz, visible."""
+
+
+def marker_pose(bc: Client, world: int, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """A marker's current centre (m) and facing normal (x, y); the door's follows the door."""
+    if name == "door":
+        return door_marker(float(bc.getJointState(world, DOOR_LINK)[0]))
+    m = MARKERS[name]
+    return np.asarray(m.centre, float), np.asarray(m.normal, float)
+
+
+class CorridorSensor:
+    """The robot's marker sensing.
+
+    Args:
+        bc: the pybullet client.
+        robot: the robot.
+        world: the world multibody's id.
+        rng: random generator of the noise.
+        noise: add noise and filter (True) or report exact values of what is in view (False).
+        dropouts: step intervals ``[start, end)`` of perceptual data loss.
+    """
+
+    def __init__(self, bc: Client, robot: Robot, world: int, rng: np.random.Generator,
+                 noise: bool = True, dropouts: tuple[tuple[int, int], ...] = ()) -> None:
+        self.bc, self.robot, self.world, self.rng, self.noise = bc, robot, world, rng, noise
+        self.dropouts = tuple(dropouts)
+        self.step_index = 0
+        self.values: dict[str, np.ndarray] = {}
+        self.visible: dict[str, bool] = {}
+        self.source: dict[str, str | None] = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ geometry
+    def true_marker(self, name: str) -> np.ndarray:
+        """Exact (dist cm, angle rad, dx cm, dy cm, dz cm) of one marker."""
+        x, y, th = self.robot.pose()
+        centre, _ = marker_pose(self.bc, self.world, name)
+        hand = self.robot.hand_world()
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = centre[0] - x, centre[1] - y
+        d = centre - hand
+        local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]) * 100.0
+        return np.array([np.hypot(dx, dy) * 100.0, float(wrap(np.arctan2(dy, dx) - th)),
+                         *local])
+
+    def markers_in_view(self) -> dict[str, bool]:
+        """Per marker: in the field of view, in range, seen from in front, unoccluded."""
+        x, y, th = self.robot.pose()
+        head = self.robot.to_world(CAMERA)
+        names = list(MARKERS)
+        poses = [marker_pose(self.bc, self.world, n) for n in names]
+        ends = [list(c + RAY_STANDOFF * np.array([*nrm, 0.0])) for c, nrm in poses]
+        hits = self.bc.rayTestBatch([list(head)] * len(names), ends,
+                                    collisionFilterMask=ROOM_GROUP)
+        out = {}
+        for name, (centre, normal), hit in zip(names, poses, hits, strict=True):
+            rel = centre[:2] - head[:2]
+            rng = float(np.linalg.norm(rel))
+            bearing = float(wrap(np.arctan2(rel[1], rel[0]) - th))
+            facing = float(-(rel @ normal) / max(rng, 1e-9))
+            # the ray ends just in front of the marker: anything it hits is in the way
+            clear = hit[0] < 0
+            out[name] = bool(abs(bearing) <= FOV and rng <= MAX_RANGE and facing > FACING_MIN
+                             and clear)
+        return out
+
+    def _pick(self, view: dict[str, bool]) -> dict[str, str | None]:
+        """Per colour, the marker it is measured from this step (None: none in view)."""
+        out: dict[str, str | None] = {}
+        for colour in COLOURS:
+            seen = [n for n, m in MARKERS.items() if m.colour == colour and view[n]]
+            if len(seen) > 1:
+                seen.sort(key=lambda n: self.true_marker(n)[0])
+            out[colour] = seen[0] if seen else None
+        return out
+
+    # ------------------------------------------------------------------ measuring
+    def _noisy(self, v: np.ndarray) -> np.ndarray:
+        if not self.noise:
+            return v.copy()
+        z = v.copy()
+        z[0] = abs(z[0] + self.rng.normal(0.0, SIGMA_DIST[0] + SIGMA_DIST[1] * v[0]))
+        z[1] = float(wrap(z[1] + self.rng.normal(0.0, SIGMA_ANGLE[0] + SIGMA_ANGLE[1] * v[0])))
+        mag = float(np.linalg.norm(v[2:]))
+        z[2:] += self.rng.normal(0.0, SIGMA_HAND[0] + SIGMA_HAND[1] * mag, size=3)
+        return z
+
+    def dropped(self) -> bool:
+        """Whether this step lies in a data-loss interval."""
+        return any(a <= self.step_index < b for a, b in self.dropouts)
+
+    def reset(self) -> None:
+        """Measure every colour once, in view or not (the prior map), and restart the filters."""
+        self.step_index = 0
+        view = self.markers_in_view()
+        pick = self._pick(view)
+        self.values = {}
+        for colour in COLOURS:
+            name = pick[colour] or next(n for n, m in MARKERS.items() if m.colour == colour)
+            self.values[colour] = self._noisy(self.true_marker(name))
+        self.source = dict(pick)
+        self.visible = {c: pick[c] is not None for c in COLOURS}
+
+    def update(self) -> None:
+        """One 8 Hz measurement and filter step (call once per control step)."""
+        self.step_index += 1
+        if self.dropped():
+            self.visible = dict.fromkeys(COLOURS, False)
+            self.source = dict.fromkeys(COLOURS)
+            return
+        pick = self._pick(self.markers_in_view())
+        for colour in COLOURS:
+            name = pick[colour]
+            if name is None:
+                self.visible[colour] = False
+                self.source[colour] = None
+                continue
+            z = self._noisy(self.true_marker(name))
+            if self.noise and self.source.get(colour) == name:
+                prev = self.values[colour]
+                raw_angle = z[1]
+                z = prev + FILTER_GAIN * (z - prev)
+                z[1] = float(wrap(prev[1] + FILTER_GAIN * float(wrap(raw_angle - prev[1]))))
+            self.values[colour] = z
+            self.visible[colour] = True
+            self.source[colour] = name
+
+    def features(self) -> dict[str, float]:
+        """The current sensed features as a column -> value dict."""
+        out: dict[str, float] = {}
+        for colour in COLOURS:
+            for col, val in zip(feature_columns(colour), self.values[colour], strict=True):
+                out[col] = float(val)
+            out[f"{colour}_visible"] = 1.0 if self.visible[colour] else 0.0
+        return out
