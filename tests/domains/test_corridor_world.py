@@ -155,7 +155,7 @@ def test_filter_reduces_noise_and_dropout_holds_values() -> None:
                          MARKERS["door"].centre[1] * 100 - sim.pose()[1])
         # rows hold the state before each step: row k shows the sensing after k updates
         assert vis[:10] == [1.0] * 10 and vis[10:20] == [0.0] * 10 and vis[20] == 1.0
-        assert len(set(dists[9:20])) == 1  # held through the loss
+        assert len(set(dists[9:20])) == 1  # standing still: the prediction holds it
         raw_sd = SIGMA_DIST[0] + SIGMA_DIST[1] * truth
         # a gain-0.5 filter's stationary sd is raw / sqrt(3); 5 samples bound it loosely
         assert np.abs(np.asarray(dists[22:]) - truth).max() < 3 * raw_sd

@@ -16,8 +16,8 @@ operator model reproduces what distinguishes a person at the joystick from a con
 
 The task, as the operator drives it (the phase label is logged in the ``phase`` column, ground
 truth only): ``drive_door`` (torso: to arm's reach of the door, aiming at its purple marker),
-``push_door`` (hand: at the door marker and through, until the door swings), ``wait``
-(optional), ``drive_wall`` (torso: through the doorway toward the orange marker),
+``push_door`` (hand: at the door marker and through, until the latch gives), a moment
+standing while the door swings clear (logged as ``drive_wall``), ``wait`` (optional), ``drive_wall`` (torso: through the doorway toward the orange marker),
 ``turn`` (torso: a forward arc to the right until facing down the second corridor),
 ``drive_panel`` (torso: to arm's reach of the panel) and ``press_panel`` (hand: at the panel's
 purple marker until it registers the press). The operator sees the true world (through the
@@ -34,12 +34,13 @@ import pandas as pd
 
 from cst_bayes.domains.corridor.sim import Corridor
 from cst_bayes.domains.corridor.world import (
-    BACK_WALL_X,
+    DOOR_OPEN_AT,
     MARKERS,
     PANEL_CENTRE,
     START_POSE,
+    UNLATCH_ANGLE,
 )
-from cst_bayes.domains.red_room.robot import EXTENDED, RETRACTED
+from cst_bayes.domains.red_room.robot import RETRACTED
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["Operator", "OperatorFailed", "teleoperate", "draw_operator", "draw_start",
@@ -54,7 +55,7 @@ PANEL_STANDOFF = 0.46
 """Where the operator stops before the panel: torso this far (m) from the panel's face."""
 WALL_STANDOFF = 0.72
 """Where the operator stops driving toward the back wall (m from its face)."""
-OVERSHOOT_CORRECT = 4.0
+OVERSHOOT_CORRECT = 5.0
 """A stop overshot by more than this (cm) is corrected by backing up."""
 START_SPREAD = (0.20, 0.18, 0.20)
 """Half-widths (x m, y m, heading rad) of the operator's start poses about the nominal one."""
@@ -72,11 +73,14 @@ class Operator:
     Attributes:
         delay: reaction delay (control steps).
         cruise: cruising speed (cm/s).
-        speed_sd: step-to-step speed variation (relative sd of the AR(1) factor).
+        speed_sd: step-to-step innovation (relative sd) of the slow AR(1) speed factor
+            (coefficient 0.95: a stationary spread of about 3 times this).
         steer_gain: heading-error gain (rad/s per rad).
         hand_speed: hand speed (cm/s).
         turn_speed: forward speed during the turn (cm/s).
         turn_rate: turn rate of the arc (rad/s, magnitude).
+        anticipation: how much of the delay's travel the operator allows for when stopping
+            (1: stops on the spot; less: stops late, overshoots).
         pause: seconds of the pause after opening the door (0: none).
         seed: seeds the step-to-step variation.
     """
@@ -88,6 +92,7 @@ class Operator:
     hand_speed: float
     turn_speed: float
     turn_rate: float
+    anticipation: float
     pause: float
     seed: int
 
@@ -98,11 +103,12 @@ def draw_operator(rng: np.random.Generator) -> Operator:
     """Draw one run's operator traits."""
     pause = float(rng.uniform(2.0, 5.0)) if rng.random() < Operator.pause_probability else 0.0
     return Operator(delay=int(rng.integers(2, 5)), cruise=float(rng.uniform(14.0, 20.0)),
-                    speed_sd=float(rng.uniform(0.04, 0.10)),
+                    speed_sd=float(rng.uniform(0.01, 0.03)),
                     steer_gain=float(rng.uniform(1.6, 2.6)),
                     hand_speed=float(rng.uniform(4.5, 6.5)),
                     turn_speed=float(rng.uniform(6.0, 10.0)),
-                    turn_rate=float(rng.uniform(0.45, 0.65)), pause=pause,
+                    turn_rate=float(rng.uniform(0.45, 0.65)),
+                    anticipation=float(rng.uniform(0.5, 1.0)), pause=pause,
                     seed=int(rng.integers(2**31)))
 
 
@@ -121,6 +127,7 @@ class _Driver:
         self.sim, self.op = sim, op
         self.rng = np.random.default_rng(op.seed)
         self.factor = 1.0
+        self.last_v = 0.0
         self.seen: deque[tuple[float, float, float, np.ndarray, float]] = deque(
             maxlen=op.delay + 1)
         self._look()
@@ -134,7 +141,7 @@ class _Driver:
         return self.seen[0]
 
     def speed(self) -> float:
-        self.factor = 1.0 + 0.8 * (self.factor - 1.0) + self.rng.normal(0, self.op.speed_sd)
+        self.factor = 1.0 + 0.95 * (self.factor - 1.0) + self.rng.normal(0, self.op.speed_sd)
         return self.op.cruise * float(np.clip(self.factor, 0.7, 1.3))
 
     def step(self, mode: str, action: tuple[float, ...], phase: str) -> None:
@@ -152,11 +159,14 @@ class _Driver:
             x, y, th, _, _ = self.view()
             rel = target - np.array([x, y])
             to_go = float(rel @ np.array([np.cos(th), np.sin(th)]))
+            # what the operator allows for the travel during the reaction delay
+            to_go -= self.op.anticipation * self.op.delay * DT * self.last_v / 100
             if to_go <= stop:
                 break
             err = float(wrap(np.arctan2(aim[1] - y, aim[0] - x) - th))
             v = min(self.speed(), 100 * 2.0 * max(to_go - stop, 0.0) + 4.0)
             self.step("torso", (v, self.op.steer_gain * err), phase)
+            self.last_v = v
         self.settle(phase)
         x, y, th = self.sim.robot.pose()
         over = -100 * float((target - np.array([x, y])) @ np.array([np.cos(th), np.sin(th)]))
@@ -167,8 +177,9 @@ class _Driver:
             over = 100 * float(-((target - np.array([x, y])) @ np.array([np.cos(th), np.sin(th)]))
                                + stop)
         self.settle(phase)
+        self.last_v = 0.0
 
-    def settle(self, phase: str, steps: int = 2) -> None:
+    def settle(self, phase: str, steps: int = 1) -> None:
         for _ in range(steps):
             self.step("torso", (0.0, 0.0), phase)
 
@@ -218,7 +229,11 @@ def teleoperate(sim: Corridor, op: Operator) -> pd.DataFrame:
     sim.recording = True
     door = np.asarray(MARKERS["door"].centre)
     d.drive_to(door[:2] - np.array([DOOR_STANDOFF, 0.0]), door[:2], 0.0, "drive_door")
-    d.hand_to(door, 0.10, lambda: d.view()[4] > 0.35, "push_door")
+    # the operator stops pushing when the door gives (its latch releases), then waits for it
+    # to swing clear of the doorway before driving on
+    d.hand_to(door, 0.10, lambda: d.view()[4] > UNLATCH_ANGLE, "push_door")
+    while d.view()[4] < DOOR_OPEN_AT + 0.1:
+        d.step("torso", (0.0, 0.0), "drive_wall")
     if op.pause > 0:
         for _ in range(int(round(op.pause * 8))):
             d.step("torso", (0.0, 0.0), "wait")
@@ -229,5 +244,4 @@ def teleoperate(sim: Corridor, op: Operator) -> pd.DataFrame:
     d.drive_to(panel[:2] + np.array([0.0, PANEL_STANDOFF]), panel[:2], 0.0, "drive_panel")
     d.hand_to(PANEL_CENTRE + np.array([0, 0.01, 0]), 0.06, lambda: sim.done, "press_panel")
     sim.recording = False
-    _ = (BACK_WALL_X, EXTENDED)
     return sim.frame()

@@ -16,14 +16,21 @@ purple marker in view.
 
 Noise is stereo-like: its standard deviation grows with the distance,
 ``SIGMA_DIST[0] + SIGMA_DIST[1] * d`` for the distance ``d`` (cm), likewise for the angle and
-each hand difference (growing with the hand-to-marker distance). Measurements are then
-filtered by an exponential filter with gain :data:`FILTER_GAIN` per colour (Section 6.1: "computed
-at 8Hz and filtered"); the filter restarts from the raw measurement when a colour comes back
-into view or the purple one switches marker. A colour that is out of view holds its last
-filtered value (at reset, every colour gets one noisy measurement: a prior map).
+each hand difference (growing with the hand-to-marker distance). Measurements are filtered
+(Section 6.1: "computed at 8Hz and filtered") by a fixed-gain tracking filter per colour: each
+step the colour's marker, estimated in the world frame, is predicted into the robot's frame
+from odometry (the marker assumed still), and a measurement corrects the prediction by
+:data:`FILTER_GAIN` of the difference (no lag for a still marker; the door's, which moves as
+the door swings, is corrected by its measurements). A colour out of view holds its last
+estimate (features of only the markers in view, like the paper's stereo pipeline: predicting
+the hidden ones by odometry would make every torso abstraction explain every drive equally);
+one never seen holds a noisy map estimate from reset. When a colour comes back into view,
+its filter predicts from where it was last seen, so it restarts from close to the
+measurement; the filter restarts from the raw measurement when the purple colour switches
+marker (door to panel).
 
 *Perceptual data loss* (:attr:`CorridorSensor.dropouts`): during the given step intervals the
-stereo matcher fails and nothing is measured: every colour holds its value, with
+stereo matcher fails and nothing is measured: every colour is only predicted, with
 ``{c}_visible`` = 0. :func:`cst_bayes.domains.corridor.demos.data_loss` detects it.
 
 This module shares the Red Room's robot (head position, frames) and angle wrapping; its own
@@ -56,8 +63,11 @@ SIGMA_HAND = (0.3, 0.006)
 """Hand-difference noise per axis: ``a + b |diff|`` cm."""
 FILTER_GAIN = 0.5
 """Gain of the exponential filter (1: no filtering)."""
-FACING_MIN = 0.15
-"""A marker is seen only from in front: cos(viewing angle to its normal) above this."""
+FACING_MIN = 0.5
+"""A marker is detected only from within 60 degrees of its normal (cos above this): a flat
+disc seen more obliquely is too thin an ellipse for the colour-blob detector. (The open
+door's marker faces across the doorway: from the doorway it is seen at more than 60
+degrees.)"""
 RAY_STANDOFF = 0.02
 
 
@@ -100,6 +110,7 @@ class CorridorSensor:
         self.values: dict[str, np.ndarray] = {}
         self.visible: dict[str, bool] = {}
         self.source: dict[str, str | None] = {}
+        self.last_source: dict[str, str] = {}
         self.reset()
 
     # ------------------------------------------------------------------ geometry
@@ -162,40 +173,62 @@ class CorridorSensor:
         return any(a <= self.step_index < b for a, b in self.dropouts)
 
     def reset(self) -> None:
-        """Measure every colour once, in view or not (the prior map), and restart the filters."""
+        """Start every colour's track from a noisy map estimate (in view or not)."""
         self.step_index = 0
-        view = self.markers_in_view()
-        pick = self._pick(view)
+        pick = self._pick(self.markers_in_view())
+        self.est_xy: dict[str, np.ndarray] = {}
+        self.est_xyz: dict[str, np.ndarray] = {}
         self.values = {}
         for colour in COLOURS:
             name = pick[colour] or next(n for n, m in MARKERS.items() if m.colour == colour)
-            self.values[colour] = self._noisy(self.true_marker(name))
+            self._store(colour, self._noisy(self.true_marker(name)))
         self.source = dict(pick)
+        self.last_source = {c: n for c, n in pick.items() if n is not None}
         self.visible = {c: pick[c] is not None for c in COLOURS}
 
+    def _store(self, colour: str, z: np.ndarray) -> None:
+        """Set a colour's features and its world-frame estimates (for the prediction)."""
+        x, y, th = self.robot.pose()
+        self.values[colour] = z
+        self.est_xy[colour] = np.array([x + z[0] / 100 * np.cos(th + z[1]),
+                                        y + z[0] / 100 * np.sin(th + z[1])])
+        c, s = np.cos(th), np.sin(th)
+        lx, ly, lz = z[2:] / 100
+        self.est_xyz[colour] = self.robot.hand_world() + np.array([c * lx - s * ly,
+                                                                   s * lx + c * ly, lz])
+
+    def predicted(self, colour: str) -> np.ndarray:
+        """A colour's features predicted from its world estimate and the robot's odometry
+        (the marker assumed still): the filter's prediction step."""
+        x, y, th = self.robot.pose()
+        ex, ey = self.est_xy[colour]
+        d = self.est_xyz[colour] - self.robot.hand_world()
+        c, s = np.cos(th), np.sin(th)
+        local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]) * 100.0
+        return np.array([np.hypot(ex - x, ey - y) * 100.0,
+                         float(wrap(np.arctan2(ey - y, ex - x) - th)), *local])
+
     def update(self) -> None:
-        """One 8 Hz measurement and filter step (call once per control step)."""
+        """One 8 Hz step: predict every colour by odometry, then correct the ones measured."""
         self.step_index += 1
-        if self.dropped():
-            self.visible = dict.fromkeys(COLOURS, False)
-            self.source = dict.fromkeys(COLOURS)
-            return
-        pick = self._pick(self.markers_in_view())
+        lost = self.dropped()
+        pick = dict.fromkeys(COLOURS) if lost else self._pick(self.markers_in_view())
         for colour in COLOURS:
+            prior = self.predicted(colour)
             name = pick[colour]
-            if name is None:
+            if name is None:  # out of view: hold the last estimate
                 self.visible[colour] = False
                 self.source[colour] = None
                 continue
             z = self._noisy(self.true_marker(name))
-            if self.noise and self.source.get(colour) == name:
-                prev = self.values[colour]
+            if self.noise and self.last_source.get(colour, name) == name:
                 raw_angle = z[1]
-                z = prev + FILTER_GAIN * (z - prev)
-                z[1] = float(wrap(prev[1] + FILTER_GAIN * float(wrap(raw_angle - prev[1]))))
-            self.values[colour] = z
+                z = prior + FILTER_GAIN * (z - prior)
+                z[1] = float(wrap(prior[1] + FILTER_GAIN * float(wrap(raw_angle - prior[1]))))
+            self._store(colour, z)
             self.visible[colour] = True
             self.source[colour] = name
+            self.last_source[colour] = name
 
     def features(self) -> dict[str, float]:
         """The current sensed features as a column -> value dict."""

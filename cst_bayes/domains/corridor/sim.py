@@ -195,6 +195,9 @@ class Corridor(RedRoom):
         return {"bullet": self.bc.saveState(), "t": self.t, "steps": self.steps,
                 "unlatched": self.logic.unlatched, "pressed": self.logic.panel_pressed,
                 "values": {c: v.copy() for c, v in sen.values.items()},
+                "est": ({c: v.copy() for c, v in sen.est_xy.items()},
+                        {c: v.copy() for c, v in sen.est_xyz.items()}),
+                "last_source": dict(sen.last_source),
                 "visible": dict(sen.visible), "source": dict(sen.source),
                 "step_index": sen.step_index, "rng": self.rng.bit_generator.state,
                 "hand_target": rob.hand_target.copy(), "braked": rob._brake is not None}
@@ -208,6 +211,9 @@ class Corridor(RedRoom):
         self.logic.latch()
         sen = self.sensor
         sen.values = {c: v.copy() for c, v in snap["values"].items()}
+        sen.est_xy = {c: v.copy() for c, v in snap["est"][0].items()}
+        sen.est_xyz = {c: v.copy() for c, v in snap["est"][1].items()}
+        sen.last_source = dict(snap["last_source"])
         sen.visible, sen.source = dict(snap["visible"]), dict(snap["source"])
         sen.step_index = snap["step_index"]
         self.rng.bit_generator.state = snap["rng"]

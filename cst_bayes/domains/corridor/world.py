@@ -17,8 +17,8 @@ Layout (top view)::
 
 * The *door* (D) fills the 78 cm doorway in the wall at x = 260-265 cm. It is hinged on a
   vertical axis at its far, left edge and swings away from the robot. A latch holds it: its
-  joint motor yields only to a torque above :data:`LATCH_TORQUE` (a push of about 10 N at the
-  marker, 40 cm from the hinge); once it has turned past :data:`UNLATCH_ANGLE` it is unlatched
+  joint motor yields only to a torque above :data:`LATCH_TORQUE` (a push of about 5 N at the
+  marker, 39 cm from the hinge); once it has turned past :data:`UNLATCH_ANGLE` it is unlatched
   and swings on to fully open (:data:`OPEN_ANGLE`), like a pushed door that keeps its momentum.
 * The *panel* is an 18 cm x 18 cm plate on the end wall of the second corridor on a prismatic
   joint (2 cm travel) held out by a spring (a force-limited position motor): it registers a
@@ -79,15 +79,16 @@ PANEL_HALF = (0.09, 0.01, 0.09)
 START_POSE = (0.55, 0.55, 0.0)
 """Nominal start pose (x m, y m, heading rad): on the first corridor's axis, facing the door."""
 
-LATCH_TORQUE = 4.0
+LATCH_TORQUE = 2.0
 """Torque (N m) the latched door's hinge motor resists before it yields."""
-UNLATCH_ANGLE = 0.12
+UNLATCH_ANGLE = 0.05
 """Door angle (rad) past which the latch has released."""
-OPEN_ANGLE = 1.50
-"""The angle (rad) an unlatched door swings to."""
+OPEN_ANGLE = 1.72
+"""The angle (rad) an unlatched door swings to: just short of the junction's north wall,
+which would stop it (about 99 degrees)."""
 DOOR_OPEN_AT = 1.0
 """Door angle (rad) from which the door counts as open (the doorway is clear)."""
-DOOR_SWING = 1.2
+DOOR_SWING = 3.0
 """Speed (rad/s) at which an unlatched door swings open."""
 PANEL_SPRING = 6.0
 """Force (N) of the panel's return spring: a push must exceed it to press the panel."""
