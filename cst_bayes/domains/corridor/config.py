@@ -53,10 +53,20 @@ PAPER_MERGE: dict[str, Any] = {"order": 5, "delta": 1e-4, "sigma2_v": 90.0**2, "
 """Section 6.1's merge settings."""
 SEGMENTATION: dict[str, Any] = dict(PAPER_SEGMENTATION)
 """The segmentation settings used."""
-MERGE: dict[str, Any] = {**PAPER_MERGE, "wait_tolerance": 6.0}
-"""The merge settings used: the paper's, plus the wait tolerance (cm or rad of an
-abstraction's columns: a standing robot's filtered readings move by 2-3 cm at most; a moving
-one covers more than 6 cm in three steps)."""
+MERGE: dict[str, Any] = {**PAPER_MERGE, "beta_v": 1000.0, "wait_tolerance": 6.0}
+"""The merge settings used: the paper's basis and sigma_v^2 = 90^2, an informative noise prior
+(beta_v = 1000 instead of 1e-5), and the wait tolerance (cm or rad of an abstraction's
+columns: a standing robot's filtered readings move by 2-4 cm at most; a moving one covers
+more than 6 cm in three steps).
+
+Why beta_v: with the paper's flat prior each hypothesis fits its own noise variance, and the
+separate hypothesis (twice the weights) fits our nearly noise-free simulated returns so much
+more tightly that it won by 60-550 nats on every pair (errata 9): none of 11 usable
+demonstrations merged (seed 0: 6 trees, 62 skills). An informative prior judges both
+hypotheses against the same expected noise. Measured on the seed-0 demonstrations (11 usable,
+10 of them segmenting into a-f), chains merged into the main one: beta_v = 1e-5, 0 of 11;
+beta_v = 1000 with sigma_v^2 = 10^2, 9; 20^2, 40^2 and 90^2, 10 (all but the one whose
+segmentation is not a-f); see docs/corridor.md."""
 
 
 def abstraction_tables(order: int = 1) -> list[dict[str, Any]]:
