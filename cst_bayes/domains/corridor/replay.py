@@ -1,0 +1,262 @@
+"""Replaying the corridor skills with their own ridge policies (Section 6.1, Table 1's last column).
+
+For each skill a-f (the segments of the demonstrations that segmented into Table 1's six
+skills, in order) and each count ``n`` = 1, 2, ...: a :class:`~cst_bayes.trees.skill.Skill`
+is fitted from the skill's segments in the first ``n`` demonstrations (ridge regression over a
+5th-order Fourier basis of the abstraction's state to the demonstrated actions, lambda by 10-fold
+cross-validation; its initiation set a logistic regression), and replayed from ``trials`` start
+states. ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed
+(None if no count up to all the demonstrations does).
+
+**Start states** are a demonstration's state at the skill's first step (the door shut for a and
+b, open for c-f; the markers out of view hold the values the demonstration held there, the
+robot's memory of them), with the robot put down by hand elsewhere: for the torso skills (a, c, d, e)
+moved uniformly by up to :data:`TORSO_PERTURBATION` (+-30 cm in x and in y, +-20 degrees),
+redrawn when it would stand in a wall; for the hand skills (b, f) by up to
+:data:`HAND_PERTURBATION` (+-8 cm, +-10 degrees), since the arm reaches only 20 cm past its
+retracted pose: a robot put down 30 cm away is outside the hand skill's initiation set (the
+skill before it is what brings it there). The start demonstration is drawn from all the
+demonstrations, so most replays start away from every training demonstration.
+
+**Actions** are the policy's, clipped to the range of the actions in the skill's training
+segments (:func:`fit_skill` stores it as ``action_range``): each demonstration of a skill is a
+curve in its abstraction's state space, and a 5th-order ridge fit, exact on the curves,
+extrapolates off them to commands no operator gave (turn rates of -11 rad/s at a start moved
+20 cm off the demonstrated turn); the clip is the robot's own actuator envelope as
+demonstrated.
+
+**Stopping**: a replay stops when the *next* skill's learned initiation classifier (fitted
+from the same ``n`` demonstrations) accepts the state for two consecutive steps; the last
+skill (f) stops when the panel registers the press. Every replay also stops at a timeout
+(twice the skill's longest demonstrated duration plus 2 s).
+
+**Success** is judged on the ground truth, per skill (:func:`succeeded`): a ends within the
+door-pushing standoff, b has released the door's latch, c ends in the junction before the back
+wall, d faces down the second corridor, e ends within the panel-pressing standoff, f has
+pressed the panel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cst_bayes.domains.corridor.operator import DOOR_STANDOFF, PANEL_STANDOFF
+from cst_bayes.domains.corridor.sensing import feature_columns
+from cst_bayes.domains.corridor.sim import Corridor
+from cst_bayes.domains.corridor.world import (
+    BACK_WALL_X,
+    COLOURS,
+    CORRIDOR1_Y,
+    DOOR_LINK,
+    DOOR_WALL_X,
+    END_WALL_Y,
+    MARKERS,
+    OPEN_ANGLE,
+    PANEL_CENTRE,
+)
+from cst_bayes.domains.red_room.sensing import wrap
+
+__all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
+           "succeeded", "demos_needed"]
+
+TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
+"""Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
+HAND_PERTURBATION = (8.0, 8.0, float(np.deg2rad(10.0)))
+"""Half-widths (x cm, y cm, heading rad) of a hand skill's start perturbation."""
+LETTERS = ("a", "b", "c", "d", "e", "f")
+TARGET_RATE = 0.9
+
+
+def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The six kept segments of a demonstration's summary row."""
+    return [r for r in rows if not (r["transient"] or r["wait"])]
+
+
+def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
+              seed: int = 0):
+    """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
+
+    Args:
+        letter: 0-5.
+        data: ``(demonstration, frame, summary row)`` triples.
+        library: the merge-basis library (its abstractions give the features).
+        seed: shuffles the cross-validation folds.
+
+    Returns:
+        The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns).
+    """
+    from cst_bayes.trees.skill import Skill
+
+    inside, outside, acts = [], [], []
+    abstraction = None
+    for demo, frame, row in data:
+        seg = _segments(row["raw"])[letter]
+        abstraction = library[seg["abstraction"]]
+        states = demo.states(list(abstraction.columns))
+        mask = np.zeros(len(frame), bool)
+        mask[seg["start"]:seg["end"]] = True
+        inside.append(states[mask])
+        outside.append(states[~mask])
+        cols = _action_columns(abstraction)
+        acts.append(frame[cols].to_numpy(float)[mask])
+    acts = np.concatenate(acts)
+    skill = Skill.fit(letter, abstraction, np.concatenate(inside), np.concatenate(outside),
+                      acts, tuple(_action_columns(abstraction)), seed=seed)
+    object.__setattr__(skill, "action_range", (acts.min(axis=0), acts.max(axis=0)))
+    return skill
+
+
+def _action_columns(abstraction) -> list[str]:
+    return (["act_v", "act_w"] if abstraction.name.startswith("torso")
+            else ["act_hand_dx", "act_hand_dy", "act_hand_dz"])
+
+
+def succeeded(letter: str, sim: Corridor) -> bool:
+    """Whether skill ``letter``'s goal holds in ``sim`` (ground truth)."""
+    x, y, th = sim.robot.pose()
+    if letter == "a":
+        gap = DOOR_WALL_X[0] - x
+        return bool(DOOR_STANDOFF - 0.12 < gap < DOOR_STANDOFF + 0.10
+                    and abs(y - MARKERS["door"].centre[1]) < 0.15 and abs(th) < 0.3)
+    if letter == "b":
+        return bool(sim.logic.unlatched)
+    if letter == "c":
+        return bool(DOOR_WALL_X[1] + 0.15 < x < BACK_WALL_X - 0.35
+                    and 0.2 < y < CORRIDOR1_Y[1] - 0.15)
+    if letter == "d":
+        return bool(abs(float(wrap(th + np.pi / 2))) < 0.3 and x > DOOR_WALL_X[1] + 0.25
+                    and x < BACK_WALL_X - 0.25)
+    if letter == "e":
+        gap = y - END_WALL_Y
+        return bool(PANEL_STANDOFF - 0.12 < gap < PANEL_STANDOFF + 0.10
+                    and abs(x - PANEL_CENTRE[0]) < 0.10 and abs(float(wrap(th + np.pi / 2))) < 0.3)
+    if letter == "f":
+        return bool(sim.done)
+    raise ValueError(f"unknown skill {letter!r}")
+
+
+def _free(x: float, y: float) -> bool:
+    """Whether the torso (radius 0.25 m) at (x, y) m stands clear of the walls."""
+    r = 0.25
+    in1 = r < x < DOOR_WALL_X[0] - r and CORRIDOR1_Y[0] + r < y < CORRIDOR1_Y[1] - r
+    in2 = DOOR_WALL_X[1] + r < x < BACK_WALL_X - r and END_WALL_Y + r < y < CORRIDOR1_Y[1] - r
+    return bool(in1 or in2)
+
+
+def _start(sim: Corridor, letter: int, frame: pd.DataFrame, row: dict[str, Any],
+           rng: np.random.Generator) -> None:
+    """Put the world and the robot at a perturbed start of the skill (see the module doc)."""
+    seg = _segments(row["raw"])[letter]
+    t0 = seg["start"]
+    x, y, th = (float(frame[c].iloc[t0]) for c in ("x", "y", "theta"))
+    hand = LETTERS[letter] in ("b", "f")
+    px, py, pth = HAND_PERTURBATION if hand else TORSO_PERTURBATION
+    for _ in range(100):
+        nx, ny = x + rng.uniform(-px, px), y + rng.uniform(-py, py)
+        if _free(nx / 100, ny / 100):
+            break
+    else:
+        nx, ny = x, y
+    sim.reset(pose=(nx, ny, th + rng.uniform(-pth, pth)))
+    if LETTERS[letter] not in ("a", "b"):
+        sim.bc.resetJointState(sim.room, DOOR_LINK, OPEN_ANGLE, 0.0)
+        sim.logic.unlatched = True
+        sim.logic.latch()
+    sim.sensor.reset()
+    # what the robot remembers of the markers out of view: the demonstration's held values
+    sen = sim.sensor
+    for colour in COLOURS:
+        if not sen.visible[colour]:
+            sen._store(colour, frame[feature_columns(colour)].iloc[t0].to_numpy(float))
+    for _ in range(2):
+        sim.step("torso", (0.0, 0.0))
+
+
+def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> bool:
+    """Run ``skill``'s policy until ``stop`` (the next skill) accepts twice or ``max_steps``.
+
+    Returns:
+        Whether the skill's goal holds at the end (:func:`succeeded`).
+    """
+    mode = "torso" if skill.abstraction.name.startswith("torso") else "hand"
+    cols = list(skill.abstraction.columns)
+    accepted = 0
+    for _ in range(max_steps):
+        row = sim.observe()
+        state = np.array([[row[c] for c in cols]])
+        if letter == "f" and sim.done:
+            break
+        if stop is not None:
+            nxt = np.array([[row[c] for c in stop.abstraction.columns]])
+            accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+            if accepted >= 2:
+                break
+        lo, hi = skill.action_range
+        action = np.clip(skill.act(state)[0], lo, hi)
+        sim.step(mode, tuple(float(a) for a in action))
+    return succeeded(letter, sim)
+
+
+def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
+                 trials: int = 10, seed: int = 0,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """How many demonstrations each skill needs to replay ``TARGET_RATE`` of ``trials`` times.
+
+    Args:
+        data: ``(demonstration, frame, summary row)`` of the demonstrations that segmented into
+            a-f, in order (the first ``n`` are used for count ``n``).
+        config: the corridor config (its merge-order library gives the skills' features).
+        trials: replays per skill and count.
+        seed: seeds the start perturbations.
+        progress: called with one line per skill.
+
+    Returns:
+        ``{"demos_needed": {letter: n or None}, "rates": {letter: rate at that n (or at the
+        largest n tried)}, "curve": {letter: [rate at n=1, ...]}, "note": str}``.
+    """
+    say = progress or (lambda msg: None)
+    library = config.build_library().with_options(order=config.merge_settings.order)
+    needed: dict[str, int | None] = {}
+    rates: dict[str, float] = {}
+    curve: dict[str, list[float]] = {}
+    if not data:
+        return {"demos_needed": {}, "rates": {}, "curve": {}, "note": "no demonstration "
+                "segmented into a-f: nothing to replay"}
+    with Corridor(seed=seed) as sim:
+        for k, letter in enumerate(LETTERS):
+            curve[letter] = []
+            needed[letter] = None
+            longest = max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
+                          for _, _, r in data)
+            for n in range(1, len(data) + 1):
+                skill = fit_skill(k, data[:n], library, seed=seed)
+                stop = fit_skill(k + 1, data[:n], library, seed=seed) if k < 5 else None
+                rng = np.random.default_rng([seed, k, n])
+                wins = 0
+                for _ in range(trials):
+                    _, frame, row = data[int(rng.integers(len(data)))]
+                    _start(sim, k, frame, row, rng)
+                    wins += replay_skill(sim, skill, stop, letter, 2 * longest + 16)
+                rate = wins / trials
+                curve[letter].append(rate)
+                rates[letter] = rate
+                if rate >= TARGET_RATE:
+                    needed[letter] = n
+                    break
+            say(f"  skill {letter}: rates by count {curve[letter]}; needed {needed[letter]}")
+    tp = TORSO_PERTURBATION
+    hp = HAND_PERTURBATION
+    note = (f"Replays: {trials} per skill and demonstration count, start states of a random "
+            f"demonstration perturbed by up to +-{tp[0]:.0f} cm in x and y and "
+            f"+-{np.rad2deg(tp[2]):.0f} degrees (torso skills) or +-{hp[0]:.0f} cm and "
+            f"+-{np.rad2deg(hp[2]):.0f} degrees (hand skills); policies: the skills' ridge "
+            "regressions (5th-order Fourier, lambda by 10-fold CV); stop: the next skill's "
+            "learned initiation classifier (the panel press for f); success judged on the "
+            "ground truth (cst_bayes/domains/corridor/replay.py). '-' / None: not reached "
+            "with every usable demonstration.")
+    return {"demos_needed": needed, "rates": rates, "curve": curve, "note": note,
+            "trials": trials}
