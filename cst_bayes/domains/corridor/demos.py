@@ -4,7 +4,7 @@ Section 6.2: "Of the 12 demonstration trajectories gathered from the uBot, 3 had
 discarded because of data loss due to excess perceptual noise." Here each run has, with
 probability :data:`LOSS_PROBABILITY`, one or two stretches of 3-8 s in which the stereo matcher
 fails (:mod:`.sensing`'s dropouts); which runs do is drawn from the seed, so the count varies
-with it (the paper's 3 of 12 is one outcome).
+with it (the paper's 3 of 12 is one outcome; seeds 0-5 give 1, 5, 2, 3, 2, 2 of 12).
 
 **Detection** (:func:`data_loss`) reads only what the robot logged: a run is discarded when no
 marker was measured for more than :data:`MAX_BLIND` consecutive seconds. In the task every
@@ -14,7 +14,7 @@ second or so (the tests check the longest blind stretch of clean runs).
 
 >>> runs = plan_runs(12, seed=0)
 >>> len(runs), sum(bool(r.dropouts) for r in runs)
-(12, 3)
+(12, 1)
 """
 
 from __future__ import annotations

@@ -17,7 +17,8 @@ operator model reproduces what distinguishes a person at the joystick from a con
 The task, as the operator drives it (the phase label is logged in the ``phase`` column, ground
 truth only): ``drive_door`` (torso: to arm's reach of the door, aiming at its purple marker),
 ``push_door`` (hand: at the door marker and through, until the latch gives), a moment
-standing while the door swings clear (logged as ``drive_wall``), ``wait`` (optional), ``drive_wall`` (torso: through the doorway toward the orange marker),
+standing while the door swings clear (logged as ``drive_wall``, or as ``wait`` in a run that
+pauses), ``wait`` (optional), ``drive_wall`` (torso: through the doorway toward the orange marker),
 ``turn`` (torso: a forward arc to the right until facing down the second corridor),
 ``drive_panel`` (torso: to arm's reach of the panel) and ``press_panel`` (hand: at the panel's
 purple marker until it registers the press). The operator sees the true world (through the
@@ -233,7 +234,7 @@ def teleoperate(sim: Corridor, op: Operator) -> pd.DataFrame:
     # to swing clear of the doorway before driving on
     d.hand_to(door, 0.10, lambda: d.view()[4] > UNLATCH_ANGLE, "push_door")
     while d.view()[4] < DOOR_OPEN_AT + 0.1:
-        d.step("torso", (0.0, 0.0), "drive_wall")
+        d.step("torso", (0.0, 0.0), "wait" if op.pause > 0 else "drive_wall")
     if op.pause > 0:
         for _ in range(int(round(op.pause * 8))):
             d.step("torso", (0.0, 0.0), "wait")
