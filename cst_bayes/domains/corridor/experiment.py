@@ -161,7 +161,7 @@ def _figures(out: Path, forest, demos, frames, rows, config, render: bool) -> li
         ax.add_patch(Rectangle((x, y), w, h, color="0.4"))
     colours = dict(zip("abcdef", plt.cm.tab10.colors, strict=False))
     seen: set[str] = set()
-    for demo, frame, row in zip(demos, frames, rows, strict=True):
+    for frame, row in zip(frames, rows, strict=True):
         letters = skill_letters(row["kept"])
         kept = [r for r in row["raw"] if not (r["transient"] or r["wait"])]
         for i, seg in enumerate(kept):

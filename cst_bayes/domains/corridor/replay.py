@@ -10,9 +10,9 @@ states. ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 repl
 
 **Start states** are a demonstration's state at the skill's first step (the door shut for a and
 b, open for c-f; the markers out of view hold the values the demonstration held there, the
-robot's memory of them), with the robot put down by hand elsewhere: for the torso skills (a, c, d, e)
-moved uniformly by up to :data:`TORSO_PERTURBATION` (+-30 cm in x and in y, +-20 degrees),
-redrawn when it would stand in a wall; for the hand skills (b, f) by up to
+robot's memory of them), with the robot put down by hand elsewhere: for the torso skills
+(a, c, d, e) moved uniformly by up to :data:`TORSO_PERTURBATION` (+-30 cm in x and in y,
++-20 degrees), redrawn when it would stand in a wall; for the hand skills (b, f) by up to
 :data:`HAND_PERTURBATION` (+-8 cm, +-10 degrees), since the arm reaches only 20 cm past its
 retracted pose: a robot put down 30 cm away is outside the hand skill's initiation set (the
 skill before it is what brings it there). The start demonstration is drawn from all the

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cst_bayes.domains.corridor.world import COLOURS, MARKERS, DOOR_LINK, door_marker
+from cst_bayes.domains.corridor.world import COLOURS, DOOR_LINK, MARKERS, door_marker
 from cst_bayes.domains.red_room.client import Client
 from cst_bayes.domains.red_room.robot import CAMERA, Robot
 from cst_bayes.domains.red_room.room import ROOM_GROUP
