@@ -298,14 +298,21 @@ def _table1(summary: dict[str, Any]) -> str:
              f"{summary['table1_matches']} segment into the six skills a-f (paper: all 9) and "
              f"{summary['merged_into_one_chain']} merge into one chain (paper: 8 of 9).", "",
              "| # | abstraction | description | trajectories required (paper) | "
-             "trajectories required (ours) | replay rate at that count (ours) |",
-             "|---|---|---|---|---|---|"]
+             "required, learned stop (ours) | rate | required, goal stop (ours) | rate |",
+             "|---|---|---|---|---|---|---|---|"]
+    goal = rep.get("goal_stop", {})
+
+    def cell(value: Any, pct: bool = False) -> str:
+        if value is None:
+            return "-"
+        return f"{100 * value:.0f}%" if pct else str(value)
+
     for letter, abstraction, text, paper in PAPER_TABLE1:
-        ours = needed.get(letter)
-        rate = rep.get("rates", {}).get(letter)
         lines.append(f"| {letter} | {abstraction} | {text} | {paper} | "
-                     f"{'-' if ours is None else ours} | "
-                     f"{'-' if rate is None else f'{100 * rate:.0f}%'} |")
+                     f"{cell(needed.get(letter))} | "
+                     f"{cell(rep.get('rates', {}).get(letter), True)} | "
+                     f"{cell(goal.get('demos_needed', {}).get(letter))} | "
+                     f"{cell(goal.get('rates', {}).get(letter), True)} |")
     lines += ["", "Discarded runs:"]
     lines += [f"- {d['file'] or '(no file)'}: {d['discard_reason']}"
               for d in summary["demonstrations"] if not d["usable"]] or ["- none"]

@@ -25,10 +25,12 @@ extrapolates off them to commands no operator gave (turn rates of -11 rad/s at a
 20 cm off the demonstrated turn); the clip is the robot's own actuator envelope as
 demonstrated.
 
-**Stopping**: a replay stops when the *next* skill's learned initiation classifier (fitted
-from the same ``n`` demonstrations) accepts the state for two consecutive steps; the last
-skill (f) stops when the panel registers the press. Every replay also stops at a timeout
-(twice the skill's longest demonstrated duration plus 2 s).
+**Stopping**: two conditions are measured from the same rollouts (:func:`replay_skill`):
+*learned*, when the *next* skill's learned initiation classifier (fitted from the same ``n``
+demonstrations) accepts the state for two consecutive steps (the last skill, f: when the panel
+registers the press); and *goal*, the paper's hand-coded stop, as soon as the skill's goal
+holds. Every replay also ends at a timeout (twice the skill's longest demonstrated duration
+plus 2 s). ``demos_needed`` is for the learned stop, ``goal_stop`` for the other.
 
 **Success** is judged on the ground truth, per skill (:func:`succeeded`): a ends within the
 door-pushing standoff, b has released the door's latch, c ends in the junction before the back
@@ -176,29 +178,49 @@ def _start(sim: Corridor, letter: int, frame: pd.DataFrame, row: dict[str, Any],
         sim.step("torso", (0.0, 0.0))
 
 
-def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> bool:
-    """Run ``skill``'s policy until ``stop`` (the next skill) accepts twice or ``max_steps``.
+def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> tuple[bool, bool]:
+    """Run ``skill``'s policy from the current state, judged with two stopping conditions.
+
+    * *learned*: stop when ``stop`` (the next skill's initiation classifier) accepts the state
+      twice in a row (f: when the panel is pressed); success if the goal holds then.
+    * *goal*: stop as soon as the skill's goal holds (:func:`succeeded`), the paper's
+      hand-coded stopping condition.
+
+    One rollout serves both: it runs until the learned stop has fired and the goal has been
+    decided (reached, or ``max_steps`` passed). After the learned stop the policy keeps
+    running only to see whether the goal stop would have succeeded.
 
     Returns:
-        Whether the skill's goal holds at the end (:func:`succeeded`).
+        ``(learned_success, goal_success)``.
     """
     mode = "torso" if skill.abstraction.name.startswith("torso") else "hand"
     cols = list(skill.abstraction.columns)
     accepted = 0
+    learned: bool | None = None
+    goal = False
+    lo, hi = skill.action_range
     for _ in range(max_steps):
+        if succeeded(letter, sim):
+            goal = True
         row = sim.observe()
-        state = np.array([[row[c] for c in cols]])
-        if letter == "f" and sim.done:
+        if learned is None:
+            if letter == "f":
+                if sim.done:
+                    learned = True
+            elif stop is not None:
+                nxt = np.array([[row[c] for c in stop.abstraction.columns]])
+                accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+                if accepted >= 2:
+                    learned = succeeded(letter, sim)
+        if learned is not None and goal:
             break
-        if stop is not None:
-            nxt = np.array([[row[c] for c in stop.abstraction.columns]])
-            accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
-            if accepted >= 2:
-                break
-        lo, hi = skill.action_range
-        action = np.clip(skill.act(state)[0], lo, hi)
+        action = np.clip(skill.act(np.array([[row[c] for c in cols]]))[0], lo, hi)
         sim.step(mode, tuple(float(a) for a in action))
-    return succeeded(letter, sim)
+    if succeeded(letter, sim):
+        goal = True
+    if learned is None:  # the learned stop never fired: the rollout timed out
+        learned = succeeded(letter, sim) if letter == "f" else False
+    return bool(learned), bool(goal)
 
 
 def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
@@ -223,31 +245,42 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     needed: dict[str, int | None] = {}
     rates: dict[str, float] = {}
     curve: dict[str, list[float]] = {}
+    g_needed: dict[str, int | None] = {}
+    g_rates: dict[str, float] = {}
+    g_curve: dict[str, list[float]] = {}
     if not data:
         return {"demos_needed": {}, "rates": {}, "curve": {}, "note": "no demonstration "
                 "segmented into a-f: nothing to replay"}
     with Corridor(seed=seed) as sim:
         for k, letter in enumerate(LETTERS):
-            curve[letter] = []
-            needed[letter] = None
+            curve[letter], g_curve[letter] = [], []
+            needed[letter] = g_needed[letter] = None
             longest = max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                           for _, _, r in data)
             for n in range(1, len(data) + 1):
                 skill = fit_skill(k, data[:n], library, seed=seed)
                 stop = fit_skill(k + 1, data[:n], library, seed=seed) if k < 5 else None
                 rng = np.random.default_rng([seed, k, n])
-                wins = 0
+                wins = goals = 0
                 for _ in range(trials):
                     _, frame, row = data[int(rng.integers(len(data)))]
                     _start(sim, k, frame, row, rng)
-                    wins += replay_skill(sim, skill, stop, letter, 2 * longest + 16)
-                rate = wins / trials
-                curve[letter].append(rate)
-                rates[letter] = rate
-                if rate >= TARGET_RATE:
-                    needed[letter] = n
+                    won, reached = replay_skill(sim, skill, stop, letter, 2 * longest + 16)
+                    wins, goals = wins + won, goals + reached
+                if needed[letter] is None:
+                    curve[letter].append(wins / trials)
+                    rates[letter] = wins / trials
+                    if wins / trials >= TARGET_RATE:
+                        needed[letter] = n
+                if g_needed[letter] is None:
+                    g_curve[letter].append(goals / trials)
+                    g_rates[letter] = goals / trials
+                    if goals / trials >= TARGET_RATE:
+                        g_needed[letter] = n
+                if needed[letter] is not None and g_needed[letter] is not None:
                     break
-            say(f"  skill {letter}: rates by count {curve[letter]}; needed {needed[letter]}")
+            say(f"  skill {letter}: learned stop: rates by count {curve[letter]}, needed "
+                f"{needed[letter]}; goal stop: {g_curve[letter]}, needed {g_needed[letter]}")
     tp = TORSO_PERTURBATION
     hp = HAND_PERTURBATION
     note = (f"Replays: {trials} per skill and demonstration count, start states of a random "
@@ -255,8 +288,10 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             f"+-{np.rad2deg(tp[2]):.0f} degrees (torso skills) or +-{hp[0]:.0f} cm and "
             f"+-{np.rad2deg(hp[2]):.0f} degrees (hand skills); policies: the skills' ridge "
             "regressions (5th-order Fourier, lambda by 10-fold CV); stop: the next skill's "
-            "learned initiation classifier (the panel press for f); success judged on the "
+            "learned initiation classifier (the panel press for f), and beside it the paper's "
+            "hand-coded stop (stop when the skill's goal holds); success judged on the "
             "ground truth (cst_bayes/domains/corridor/replay.py). '-' / None: not reached "
             "with every usable demonstration.")
-    return {"demos_needed": needed, "rates": rates, "curve": curve, "note": note,
-            "trials": trials}
+    return {"demos_needed": needed, "rates": rates, "curve": curve,
+            "goal_stop": {"demos_needed": g_needed, "rates": g_rates, "curve": g_curve},
+            "note": note, "trials": trials}
