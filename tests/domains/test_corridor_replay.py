@@ -1,0 +1,59 @@
+"""Replaying corridor skills with their ridge policies, on segments given by the operator's
+phase labels (so that the test does not depend on a segmentation run)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cst_bayes.domains.corridor.config import corridor_config
+from cst_bayes.domains.corridor.demos import record_demonstrations
+from cst_bayes.domains.corridor.replay import _start, fit_skill, replay_skill, succeeded
+from cst_bayes.domains.corridor.sim import Corridor
+from cst_bayes.domains.corridor.world import DOOR_WALL_X, MARKERS
+
+PHASES = [("drive_door", "torso-purple"), ("push_door", "hand-purple"),
+          ("drive_wall", "torso-orange"), ("turn", "torso-yellow"),
+          ("drive_panel", "torso-purple"), ("press_panel", "hand-purple")]
+
+
+def phase_rows(frame):
+    raw = []
+    phase = frame["phase"].to_numpy()
+    for name, abstraction in PHASES:
+        idx = np.flatnonzero(phase == name)
+        raw.append({"start": int(idx[0]), "end": int(idx[-1]) + 1, "abstraction": abstraction,
+                    "transient": False, "wait": False})
+    return {"raw": raw}
+
+
+def test_success_predicates_follow_the_geometry() -> None:
+    with Corridor(seed=0, noise=False) as sim:
+        sim.set_pose((DOOR_WALL_X[0] - 0.46) * 100, MARKERS["door"].centre[1] * 100, 0.0)
+        assert succeeded("a", sim) and not succeeded("b", sim)
+        sim.set_pose(100, 55, 0.0)
+        assert not succeeded("a", sim)
+        with pytest.raises(ValueError):
+            succeeded("g", sim)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [1, 5])
+def test_hand_skills_replay_from_perturbed_starts(k: int) -> None:
+    """Push the door (b) and press the panel (f) from two demonstrations: at least 3 of 5
+    perturbed replays reach the goal (the full run measures 9 of 10 with 1 and 2
+    demonstrations; the margin allows for the phase-label segments used here)."""
+    recs = [r for r in record_demonstrations(3, seed=0) if r.usable][:2]
+    config = corridor_config()
+    library = config.build_library().with_options(order=5)
+    data = [(config.demonstration(r.frame, r.name), r.frame, phase_rows(r.frame)) for r in recs]
+    skill = fit_skill(k, data, library)
+    stop = fit_skill(k + 1, data, library) if k < 5 else None
+    rng = np.random.default_rng(7)
+    goals = 0
+    with Corridor(seed=0) as sim:
+        for t in range(5):
+            _, frame, row = data[t % 2]
+            _start(sim, k, frame, row, rng)
+            goals += replay_skill(sim, skill, stop, "abcdef"[k], 120)[1]
+    assert goals >= 3
