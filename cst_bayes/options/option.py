@@ -1,0 +1,93 @@
+"""Options built from skills: initiation set, policy and termination (Sections 2.3, 5.2).
+
+An option set is a pytree of ``O`` options over one feature map ``phi`` (``F`` features):
+
+* **initiation set** of option ``o``: ``sigmoid(init_w[o] . phi + init_b[o]) > 1/2``, a logistic
+  classifier (the tree skill's, trained on the demonstration data; :func:`add_negative` is the
+  only update afterwards, Section 5.2: "only updated incrementally when new negative training
+  examples were received");
+* **policy**: linear action values ``policy_w[o] @ phi`` (``(A, F)``), greedy (epsilon-greedy
+  while learning), learned online by (intra-option) Q-learning on the option's pseudo-reward;
+* **termination**: the option's goal is reached (the initiation set of its ``parent``, the next
+  skill toward the task's goal, or the task goal itself for a root, ``parent = -1``), the task
+  ends, or the option has run ``budget`` steps (a failure).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["OptionSet", "make_options", "initiation_probability", "can_initiate", "in_goal",
+           "add_negative"]
+
+
+class OptionSet(NamedTuple):
+    """``O`` options over ``F`` features and ``A`` primitive actions.
+
+    Attributes:
+        init_w: ``(O, F)`` initiation classifier weights.
+        init_b: ``(O,)`` its intercepts.
+        parent: ``(O,)`` int: the option whose initiation set is this one's goal, -1 for a root
+            (whose goal is the task's goal).
+        policy_w: ``(O, A, F)`` the policies' action-value weights.
+    """
+
+    init_w: jax.Array
+    init_b: jax.Array
+    parent: jax.Array
+    policy_w: jax.Array
+
+
+def make_options(init_w, init_b, parent, num_actions: int, policy_w=None) -> OptionSet:
+    """An :class:`OptionSet` (policies zero unless given); checks the shapes.
+
+    Raises:
+        ValueError: inconsistent shapes, or a parent index out of range or equal to the option.
+    """
+    init_w = jnp.asarray(init_w)
+    O, F = init_w.shape
+    init_b = jnp.asarray(init_b, init_w.dtype).reshape(O)
+    parent_np = np.asarray(parent, dtype=np.int32).reshape(O)
+    if np.any((parent_np < -1) | (parent_np >= O)) or np.any(parent_np == np.arange(O)):
+        raise ValueError(f"parent must be -1 or another option's index, got {parent_np}")
+    if policy_w is None:
+        policy_w = jnp.zeros((O, num_actions, F), init_w.dtype)
+    policy_w = jnp.asarray(policy_w, init_w.dtype)
+    if policy_w.shape != (O, num_actions, F):
+        raise ValueError(f"policy_w must have shape {(O, num_actions, F)}, got {policy_w.shape}")
+    return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w)
+
+
+def initiation_probability(opts: OptionSet, phi) -> jax.Array:
+    """``(O,)`` P(in the initiation set) at features ``phi``."""
+    return jax.nn.sigmoid(opts.init_w @ phi + opts.init_b)
+
+
+def can_initiate(opts: OptionSet, phi) -> jax.Array:
+    """``(O,)`` bool: the classifiers accept ``phi``."""
+    return opts.init_w @ phi + opts.init_b > 0.0
+
+
+def in_goal(opts: OptionSet, phi, task_done) -> jax.Array:
+    """``(O,)`` bool: each option's goal holds at ``phi`` (the parent's initiation set, or the
+    task's end for a root)."""
+    inside = can_initiate(opts, phi)
+    parent_in = inside[jnp.maximum(opts.parent, 0)]
+    return jnp.where(opts.parent < 0, task_done, parent_in)
+
+
+def add_negative(opts: OptionSet, o, phi, rate, enabled=True) -> OptionSet:
+    """One logistic-regression gradient step on the *negative* example ``phi`` for option ``o``.
+
+    The log-loss gradient of a label-0 example is ``sigmoid(z) phi``; stepping against it can
+    only lower ``z`` at ``phi`` (by ``rate sigmoid(z) (|phi|^2 + 1)``), so the update shrinks the
+    initiation set there and never adds a positive. ``enabled`` (a traced bool) turns it off.
+    """
+    z = opts.init_w[o] @ phi + opts.init_b[o]
+    g = jnp.where(enabled, rate * jax.nn.sigmoid(z), 0.0)
+    return opts._replace(init_w=opts.init_w.at[o].add(-g * phi),
+                         init_b=opts.init_b.at[o].add(-g))
