@@ -87,8 +87,8 @@ class Agent(NamedTuple):
     """A learner's parameters.
 
     Attributes:
-        q_w: ``(A + O, F)`` top-level values (primitive actions first, then the options).
-        options: the :class:`~cst_bayes.options.option.OptionSet` (``O`` may be 0).
+        q_w: ``(A + n_opt, F)`` top-level values (primitive actions first, then the options).
+        options: the :class:`~cst_bayes.options.option.OptionSet` (``n_opt`` may be 0).
         scale: ``(F,)`` per-feature learning-rate factors.
     """
 
@@ -110,9 +110,9 @@ class EpisodeResult(NamedTuple):
 
 def make_agent(options: OptionSet, num_actions: int, scale, q_w=None) -> Agent:
     """An agent with zero top-level values (unless ``q_w`` is given)."""
-    O, F = options.init_w.shape
+    n_opt, F = options.init_w.shape
     if q_w is None:
-        q_w = jnp.zeros((num_actions + O, F), options.init_w.dtype)
+        q_w = jnp.zeros((num_actions + n_opt, F), options.init_w.dtype)
     return Agent(jnp.asarray(q_w), options, jnp.asarray(scale, options.init_w.dtype))
 
 
@@ -125,7 +125,7 @@ def egreedy(values, mask, epsilon, key):
 
 
 def available(opts: OptionSet, phi, num_actions: int):
-    """``(A + O,)`` bool: primitive actions, and options that can start at ``phi`` and are not
+    """``(A + n_opt,)`` bool: primitive actions, and options that can start at ``phi`` and are not
     already at their goal."""
     ok = can_initiate(opts, phi) & ~in_goal(opts, phi, jnp.asarray(False))
     return jnp.concatenate([jnp.ones(num_actions, bool), ok])
@@ -134,7 +134,7 @@ def available(opts: OptionSet, phi, num_actions: int):
 def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
     """One learning episode (pure; vmap it over agents and keys)."""
     A = task.num_actions
-    O = agent.options.init_w.shape[0]
+    n_opt = agent.options.init_w.shape[0]
     key, k0 = jax.random.split(key)
     env = task.reset(k0)
     phi_init = task.features(env)
@@ -156,8 +156,8 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         k = jnp.where(need, 0, c["k"])
         disc = jnp.where(need, 1.0, c["disc"])
         is_opt = choice >= A
-        o = jnp.clip(choice - A, 0, max(O - 1, 0))
-        if O > 0:
+        o = jnp.clip(choice - A, 0, max(n_opt - 1, 0))
+        if n_opt > 0:
             a_opt = egreedy(opts.policy_w[o] @ phi, jnp.ones(A, bool), cfg.option_epsilon, ka)
             a = jnp.where(is_opt, a_opt, choice)
         else:
@@ -168,14 +168,14 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         R = R + disc * r
         disc = disc * cfg.gamma
         k = k + 1
-        if O > 0:
+        if n_opt > 0:
             # intra-option Q-learning of every option whose initiation set holds s
             goal2 = in_goal(opts, phi2, done2)
             r_o = r + jnp.where(goal2, cfg.goal_reward, 0.0)
             nxt = jnp.max(opts.policy_w @ phi2, axis=1)
             target = r_o + jnp.where(goal2 | done2, 0.0, cfg.gamma * nxt)
             pred = opts.policy_w[:, a, :] @ phi
-            mask = can_initiate(opts, phi) | (is_opt & (jnp.arange(O) == o))
+            mask = can_initiate(opts, phi) | (is_opt & (jnp.arange(n_opt) == o))
             delta = jnp.where(mask, target - pred, 0.0)
             pw = opts.policy_w.at[:, a, :].add(
                 cfg.option_alpha * delta[:, None] * (ag.scale * phi)[None, :])
@@ -186,7 +186,7 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         t = c["t"] + 1
         timeout = is_opt & (k >= cfg.budget) & ~opt_goal & ~done2
         term = ~is_opt | opt_goal | done2 | timeout | (t >= cfg.max_steps)
-        if O > 0:
+        if n_opt > 0:
             opts = add_negative(opts, o, phi0, cfg.negative_rate, timeout)
         boot = jnp.max(jnp.where(available(opts, phi2, A), ag.q_w @ phi2, -jnp.inf))
         target = R + disc * jnp.where(done2, 0.0, boot)

@@ -1,6 +1,6 @@
 """Options built from skills: initiation set, policy and termination (Sections 2.3, 5.2).
 
-An option set is a pytree of ``O`` options over one feature map ``phi`` (``F`` features):
+An option set is a pytree of ``n_opt`` options over one feature map ``phi`` (``F`` features):
 
 * **initiation set** of option ``o``: ``sigmoid(init_w[o] . phi + init_b[o]) > 1/2``, a logistic
   classifier (the tree skill's, trained on the demonstration data; :func:`add_negative` is the
@@ -26,14 +26,14 @@ __all__ = ["OptionSet", "make_options", "initiation_probability", "can_initiate"
 
 
 class OptionSet(NamedTuple):
-    """``O`` options over ``F`` features and ``A`` primitive actions.
+    """``n_opt`` options over ``F`` features and ``A`` primitive actions.
 
     Attributes:
-        init_w: ``(O, F)`` initiation classifier weights.
-        init_b: ``(O,)`` its intercepts.
-        parent: ``(O,)`` int: the option whose initiation set is this one's goal, -1 for a root
+        init_w: ``(n_opt, F)`` initiation classifier weights.
+        init_b: ``(n_opt,)`` its intercepts.
+        parent: ``(n_opt,)`` int: the option whose initiation set is this one's goal, -1 for a root
             (whose goal is the task's goal).
-        policy_w: ``(O, A, F)`` the policies' action-value weights.
+        policy_w: ``(n_opt, A, F)`` the policies' action-value weights.
     """
 
     init_w: jax.Array
@@ -49,31 +49,32 @@ def make_options(init_w, init_b, parent, num_actions: int, policy_w=None) -> Opt
         ValueError: inconsistent shapes, or a parent index out of range or equal to the option.
     """
     init_w = jnp.asarray(init_w)
-    O, F = init_w.shape
-    init_b = jnp.asarray(init_b, init_w.dtype).reshape(O)
-    parent_np = np.asarray(parent, dtype=np.int32).reshape(O)
-    if np.any((parent_np < -1) | (parent_np >= O)) or np.any(parent_np == np.arange(O)):
+    n_opt, F = init_w.shape
+    init_b = jnp.asarray(init_b, init_w.dtype).reshape(n_opt)
+    parent_np = np.asarray(parent, dtype=np.int32).reshape(n_opt)
+    if np.any((parent_np < -1) | (parent_np >= n_opt)) or np.any(parent_np == np.arange(n_opt)):
         raise ValueError(f"parent must be -1 or another option's index, got {parent_np}")
     if policy_w is None:
-        policy_w = jnp.zeros((O, num_actions, F), init_w.dtype)
+        policy_w = jnp.zeros((n_opt, num_actions, F), init_w.dtype)
     policy_w = jnp.asarray(policy_w, init_w.dtype)
-    if policy_w.shape != (O, num_actions, F):
-        raise ValueError(f"policy_w must have shape {(O, num_actions, F)}, got {policy_w.shape}")
+    if policy_w.shape != (n_opt, num_actions, F):
+        raise ValueError(f"policy_w must have shape {(n_opt, num_actions, F)}, got "
+                         f"{policy_w.shape}")
     return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w)
 
 
 def initiation_probability(opts: OptionSet, phi) -> jax.Array:
-    """``(O,)`` P(in the initiation set) at features ``phi``."""
+    """``(n_opt,)`` P(in the initiation set) at features ``phi``."""
     return jax.nn.sigmoid(opts.init_w @ phi + opts.init_b)
 
 
 def can_initiate(opts: OptionSet, phi) -> jax.Array:
-    """``(O,)`` bool: the classifiers accept ``phi``."""
+    """``(n_opt,)`` bool: the classifiers accept ``phi``."""
     return opts.init_w @ phi + opts.init_b > 0.0
 
 
 def in_goal(opts: OptionSet, phi, task_done) -> jax.Array:
-    """``(O,)`` bool: each option's goal holds at ``phi`` (the parent's initiation set, or the
+    """``(n_opt,)`` bool: each option's goal holds at ``phi`` (the parent's initiation set, or the
     task's end for a root)."""
     inside = can_initiate(opts, phi)
     parent_in = inside[jnp.maximum(opts.parent, 0)]

@@ -9,8 +9,9 @@ V*(s)`` (near walks to H, then the best continuation), ``Q*(s, far) = V*(s)``; t
 own values on their pseudo-reward (+G at their goal) are ``Q_o*(s, right) = G - d_o(s)`` and
 ``Q_o*(s, left) = G - d_o(s) - 2`` (or ``G - d_o(0) - 1`` at the wall), with ``d_o`` the steps
 to the goal (where "left" stays in the option's domain: outside it an option's values are never
-updated, so a step out of it bootstraps from the initial 0). Deterministic Q-learning with a constant rate on a tabular basis converges to
-these fixed points exactly; the tolerance 1e-6 allows only the geometric tail of the updates.
+updated, so a step out of it bootstraps from the initial 0). Deterministic Q-learning with a
+constant rate on a tabular basis converges to these fixed points exactly; the
+tolerance 1e-6 allows only the geometric tail of the updates.
 """
 
 from __future__ import annotations
@@ -20,8 +21,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cst_bayes.options import (AgentConfig, Task, Transitions, add_negative, can_initiate,
-                               episode, in_goal, make_agent, make_options, replay)
+from cst_bayes.options import (
+    AgentConfig,
+    Task,
+    Transitions,
+    add_negative,
+    can_initiate,
+    episode,
+    in_goal,
+    make_agent,
+    make_options,
+    replay,
+)
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 from cst_bayes.precision import float64
 
