@@ -1,4 +1,4 @@
-"""``cst-bayes pinball trees|record``: the Pinball experiment (Section 5) and human play.
+"""``cst-bayes pinball trees|record|learn``: the Pinball experiment (Section 5) and human play.
 
 Registering imports nothing heavy: JAX, matplotlib and the domain load when a subcommand runs.
 """
@@ -42,8 +42,41 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _learn(args: argparse.Namespace) -> int:
+    from cst_bayes.domains.pinball.figure11 import run
+
+    agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    bars: dict[str, object] = {}
+
+    def progress(agent: str, e: int, n: int) -> None:
+        if args.quiet:
+            return
+        from tqdm import tqdm
+
+        bar = bars.get(agent)
+        if bar is None:
+            bar = bars[agent] = tqdm(total=n, desc=agent, unit="episode", file=sys.stderr)
+        bar.update(1)  # type: ignore[attr-defined]
+        if e == n:
+            bar.close()  # type: ignore[attr-defined]
+
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(msg, file=sys.stderr, flush=True)
+
+    summary = run(args.out, runs=args.runs, episodes=args.episodes, agents=agents,
+                  seed=args.seed, trees=args.trees, pairs=args.pairs, max_steps=args.max_steps,
+                  progress=progress, say=say)
+    if not args.quiet:
+        for a in agents:
+            vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
+            print(f"{a}: {vals}")
+        print(f"outputs in {args.out} ({summary['seconds']['total']:.0f} s)")
+    return 0
+
+
 def register(subparsers) -> None:
-    """Add the ``pinball`` subcommand group (``trees``, ``record``)."""
+    """Add the ``pinball`` subcommand group (``trees``, ``record``, ``learn``)."""
     p = subparsers.add_parser(
         "pinball", help="the Pinball experiment (Section 5): expert pairs, skill trees",
         description="Pinball (Section 5 of the paper): build skill trees from expert "
@@ -75,3 +108,25 @@ def register(subparsers) -> None:
     r.add_argument("--start", type=int, default=0, help="index of the start state (default 0)")
     r.add_argument("--rate", type=float, default=20.0, help="steps per second (default 20)")
     r.set_defaults(func=_record)
+    ln = sub.add_parser(
+        "learn", help="learning curves of agents given skill-tree options (cf. Figure 11)",
+        description="Turn each pair's skill tree into options (initiation sets from the "
+                    "demonstrations, policies initialised by 10 episodes of experience "
+                    "replay) and learn the task with them (SMDP Q-learning over options and "
+                    "primitive actions), against a flat agent; write summary.json, curves.csv "
+                    "and figure11.png into --out. The trees come from --trees (a `cst-bayes "
+                    "pinball trees` folder) or are built first (--pairs pairs, into "
+                    "OUT/trees). The defaults are the small CI setting.")
+    ln.add_argument("--runs", type=int, default=10, help="runs per agent (default 10)")
+    ln.add_argument("--episodes", type=int, default=30, help="episodes per run (default 30)")
+    ln.add_argument("--agents", default="cst,flat",
+                    help="comma-separated agents from cst, flat (default cst,flat)")
+    ln.add_argument("--seed", type=int, default=0, help="seed of the runs (and of built trees)")
+    ln.add_argument("--trees", default=None, help="a `cst-bayes pinball trees` output folder")
+    ln.add_argument("--pairs", type=int, default=1,
+                    help="pairs to build when --trees is not given (default 1)")
+    ln.add_argument("--max-steps", type=int, default=None,
+                    help="episode step cap (default 2000)")
+    ln.add_argument("--out", default="out", help="output directory (default out/)")
+    ln.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    ln.set_defaults(func=_learn)

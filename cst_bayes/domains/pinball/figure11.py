@@ -1,0 +1,171 @@
+"""Figure 11 end to end: trees -> options -> learning curves -> summary.json, curves.csv, PNG.
+
+:func:`run` reads (or builds) the pairs' skill trees, runs each agent of
+:mod:`.learning` for ``runs`` x ``episodes`` and writes into a folder:
+
+* ``summary.json``: ``{"runs", "episodes", "agents", "curves": {agent: [mean return per
+  episode]}, "ci95": {agent: [half-width]}, "at": {agent: {episode: mean}}, "steps": {agent:
+  [mean steps per episode]}, "trees", "settings", "seconds"}``;
+* ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps``;
+* ``figure11.png``: the mean curves with their 95% bands.
+
+The 95% band is the t interval of the mean over runs, ``mean +- t_{0.975, runs-1} sd /
+sqrt(runs)``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "run"]
+
+REPORT_EPISODES = (1, 5, 10, 20, 50, 150)
+"""The episodes the issue asks the curves' values at (those within the run are reported)."""
+
+
+def load_trees(folder: str | Path, sim) -> list[list[dict[str, Any]]]:
+    """Every pair's skill data from a ``cst-bayes pinball trees`` output folder
+    (``tree{p}.json`` with ``demo{2p}.csv`` and ``demo{2p+1}.csv``).
+
+    Raises:
+        ConfigError: the folder holds no tree, or a tree's demonstration CSV is missing.
+    """
+    import pandas as pd
+
+    from cst_bayes.domains.pinball.learning import skill_data
+    from cst_bayes.errors import ConfigError
+    from cst_bayes.trees import SkillForest
+
+    folder = Path(folder)
+    paths = sorted(folder.glob("tree[0-9]*.json"), key=lambda p: p.name)
+    paths = [p for p in paths if not p.stem.endswith("_nobias")]
+    if not paths:
+        raise ConfigError(f"--trees {folder}: no tree{{p}}.json here; run `cst-bayes pinball "
+                          f"trees --out {folder}` first")
+    trees = []
+    for p in paths:
+        k = int(p.stem[4:])
+        names = (f"demo{2 * k}", f"demo{2 * k + 1}")
+        missing = [n for n in names if not (folder / f"{n}.csv").exists()]
+        if missing:
+            raise ConfigError(f"--trees {folder}: {p.name} needs {', '.join(missing)}.csv")
+        forest = SkillForest.from_json(p.read_text())
+        frames = {n: pd.read_csv(folder / f"{n}.csv") for n in names}
+        trees.append(skill_data(forest, frames, sim))
+    return trees
+
+
+def ci95(returns: np.ndarray) -> np.ndarray:
+    """Half-width of the 95% t interval of the mean over runs (axis 0); 0 for one run."""
+    from scipy import stats
+
+    n = returns.shape[0]
+    if n < 2:
+        return np.zeros(returns.shape[1])
+    return stats.t.ppf(0.975, n - 1) * returns.std(axis=0, ddof=1) / np.sqrt(n)
+
+
+def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: int) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = {"cst": "CST", "flat": "Flat (no options)"}
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    for name, mean in curves.items():
+        x = np.arange(1, len(mean) + 1)
+        ax.plot(x, mean, label=labels.get(name, name))
+        ax.fill_between(x, mean - bands[name], mean + bands[name], alpha=0.25)
+    ax.set_xlabel("Episode")
+    ax.set_ylabel("Return")
+    ax.set_title(f"Learning curves on Pinball, {runs} runs, 95% bands (cf. Figure 11)")
+    ax.legend()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[str] = ("cst",
+        "flat"), seed: int = 0, trees: str | Path | None = None, pairs: int = 1,
+        max_steps: int | None = None,
+        progress: Callable[[str, int, int], None] | None = None,
+        say: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the learning experiment and write its outputs into ``out``.
+
+    Args:
+        out: output folder.
+        runs: runs per agent (CST run ``r`` uses tree ``r % len(trees)``).
+        episodes: episodes per run.
+        agents: names from :data:`~.learning.AGENTS`.
+        seed: seeds the runs (and the trees' expert and detector when they are built here).
+        trees: a ``cst-bayes pinball trees`` output folder; None builds ``pairs`` pairs' trees
+            into ``out/trees`` first (:func:`~.experiment.run`).
+        pairs: pairs to build when ``trees`` is None.
+        max_steps: the episode cap (default :data:`~.learning.AGENT`'s).
+        progress: ``(agent, episode, episodes)`` after each episode.
+        say: one line per stage.
+    """
+    from cst_bayes.domains.pinball.experiment import MAP
+    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, learn
+    from cst_bayes.domains.pinball.maps import load_map
+    from cst_bayes.domains.pinball.sim import Pinball
+    from cst_bayes.errors import ConfigError
+    from cst_bayes.output import atomic_write
+
+    bad = [a for a in agents if a not in AGENTS]
+    if bad or not agents:
+        raise ConfigError(f"--agents: unknown {bad or 'none given'}; choose from {list(AGENTS)}")
+    if runs < 1 or episodes < 1:
+        raise ConfigError(f"--runs and --episodes must be >= 1, got {runs} and {episodes}")
+    cfg = AGENT if max_steps is None else AGENT._replace(max_steps=int(max_steps))
+    if cfg.max_steps < 1:
+        raise ConfigError(f"--max-steps must be >= 1, got {cfg.max_steps}")
+    tell = say or (lambda msg: None)
+    t0 = time.perf_counter()
+    out = Path(out)
+    m = load_map(MAP)
+    sim = Pinball(m)
+    if trees is None:
+        from cst_bayes.domains.pinball.experiment import run as run_trees
+
+        trees = out / "trees"
+        tell(f"building {pairs} pair(s) of skill trees into {trees}")
+        run_trees(trees, pairs=pairs, seed=seed, progress=say, figures=False)
+    skill_trees = load_trees(trees, sim)
+    tell(f"{len(skill_trees)} tree(s): {[len(t) for t in skill_trees]} skills")
+    res = learn(agents, runs, episodes, skill_trees, m, seed=seed, cfg=cfg, progress=progress)
+    curves = {a: res["returns"][a].mean(axis=0) for a in agents}
+    bands = {a: ci95(res["returns"][a]) for a in agents}
+    at = {a: {str(e): round(float(curves[a][e - 1]), 1) for e in REPORT_EPISODES
+              if e <= episodes} for a in agents}
+    summary = {
+        "runs": runs, "episodes": episodes, "agents": list(agents),
+        "curves": {a: [round(float(v), 2) for v in curves[a]] for a in agents},
+        "ci95": {a: [round(float(v), 2) for v in bands[a]] for a in agents},
+        "at": at,
+        "steps": {a: [round(float(v), 1) for v in res["steps"][a].mean(axis=0)] for a in agents},
+        "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees]},
+        "settings": {**cfg._asdict(), "seed": seed, "map": MAP},
+        "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},
+                    "total": round(time.perf_counter() - t0, 1)},
+    }
+    rows = ["agent,run,episode,return,steps"]
+    for a in agents:
+        R, S = res["returns"][a], res["steps"][a]
+        for r in range(runs):
+            rows += [f"{a},{r},{e + 1},{R[r, e]:.1f},{S[r, e]}" for e in range(episodes)]
+    png = _figure(curves, bands, runs)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "curves.csv", "\n".join(rows) + "\n")
+    atomic_write(out / "figure11.png", png)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=1))
+    return summary

@@ -1,0 +1,224 @@
+"""Options that learn on Pinball (Section 5.3, Figure 11): CST agents and a flat agent.
+
+**The task.** The paper's instance (:data:`~.experiment.MAP`); each episode starts, at rest, at
+one of the map's two start states drawn uniformly (the paper's Figure 8 has two starts and does
+not say how episodes pick one). An episode ends in the hole or after ``max_steps`` steps (the
+paper states no cap; its Figure 11 starts near -18 x 10^4, i.e. tens of thousands of steps, far
+beyond what 2 shared cores can simulate for 100 runs: the cap is ours and bounds the worst
+return at about ``-5 max_steps``).
+
+**Features.** Everything (top-level values, option policies, initiation sets) reads one full
+Fourier basis of order :data:`ORDER` over ``(x, y, xdot, ydot)`` scaled to [0, 1] by the
+segmentation's declared ranges (:data:`~.config.RANGES`: velocities over [-1.5, 1.5]): the
+merge basis of Section 5.2, so the initiation classifiers are the tree skills' classifiers.
+
+**CST agents** (Section 5.2): one option per skill of a pair's tree. The initiation set is
+:func:`cst_bayes.trees.skill.fit_initiation` (logistic regression, the skill's segment states as
+positives, every other state of the pair's two demonstrations as negatives, balanced classes)
+on those features, then changed only by new negatives (a timed-out execution's start state,
+:func:`cst_bayes.options.add_negative`). The goal of a skill is its parent's initiation set, of
+a root the hole. The policies start at zero and are then initialised by 10 episodes of
+experience replay of the demonstrated segments (:func:`cst_bayes.options.replay`); the final
+step into the hole, excised as a wait skill before merging, is replayed into the skill it
+follows. The top level starts at zero.
+
+**Flat agent**: the same learner with no options (primitive actions only).
+
+**Parameters** (:data:`AGENT`): Konidaris & Barto (2009b) state their Pinball learners' settings
+in their text, which is not in our corpus; the values below are our choices, the paper's
+reference point being "as in Konidaris and Barto [2009b]": gamma = 1 (the task is episodic);
+epsilon = 0.01 at both levels (greedy tie-breaking on zero-initialised values already explores,
+since every step costs); learning rates 0.001 with the Fourier per-function scaling
+``1 / ||c||``; option budget 250 steps (skill chaining's failure time-out); an option's
+pseudo-reward on reaching its goal +10,000, the hole's reward, so that every option's values are
+on the task's scale; initiation-set step 0.1 per new negative.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
+from cst_bayes.options import replay as replay_options
+from cst_bayes.options.fourier import coefficients, features, rate_scale
+
+__all__ = ["ORDER", "AGENT", "REPLAY_PASSES", "pinball_task", "scale_state", "skill_data",
+           "cst_options", "learn", "AGENTS"]
+
+ORDER = 3
+"""Fourier order of every linear function here (the merge basis, 256 functions)."""
+
+AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
+                    option_epsilon=0.01, budget=250, max_steps=2000, goal_reward=10_000.0,
+                    negative_rate=0.1)
+"""The learners' settings (module docstring)."""
+
+REPLAY_PASSES = 10
+"""Section 5.2: "10 episodes of experience replay"."""
+
+AGENTS = ("cst", "flat")
+
+
+def scale_state(s):
+    """``(x, y, xdot, ydot)`` to [0, 1]^4 by :data:`~.config.RANGES` (clipped)."""
+    from cst_bayes.domains.pinball.config import RANGES
+
+    lo = jnp.asarray([r[0] for r in RANGES], s.dtype)
+    hi = jnp.asarray([r[1] for r in RANGES], s.dtype)
+    return jnp.clip((s - lo) / (hi - lo), 0.0, 1.0)
+
+
+def pinball_task(pinball_map) -> tuple[Task, np.ndarray]:
+    """The learning task over a map, and the basis's coefficients."""
+    from cst_bayes.domains.pinball.sim import step
+
+    with jax.enable_x64(True):
+        m = jax.tree.map(jnp.asarray, pinball_map.arrays())
+        starts = jnp.asarray(np.asarray(pinball_map.starts, float))
+    sd = int(pinball_map.step_duration)
+    C = coefficients(4, ORDER)
+
+    def reset(key):
+        i = jax.random.randint(key, (), 0, starts.shape[0])
+        return (jnp.concatenate([starts[i], jnp.zeros(2, starts.dtype)]), jnp.asarray(False))
+
+    def env_step(env, a, key):
+        out = step(m, sd, env[0], env[1], a, None)
+        return (out.state, out.done), out.reward, out.done
+
+    def feats(env):
+        return features(scale_state(env[0]), C)
+
+    return Task(reset, env_step, feats, int(pinball_map.num_actions)), C
+
+
+def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
+    with jax.enable_x64(True):
+        f = jax.vmap(lambda s: features(scale_state(s), C))
+        return np.asarray(f(jnp.asarray(states, float)))
+
+
+def skill_data(forest, frames: dict[str, Any], sim) -> list[dict[str, Any]]:
+    """Per skill of ``forest``: its id, parent id, positive and negative states and its
+    demonstrated transitions ``(s, a, r, s', done)`` in reverse time order.
+
+    ``frames`` maps demonstration names to their CSV tables (:data:`~.expert.COLUMNS`); the
+    next states come from replaying the actions in ``sim`` (the CSVs are exact trajectories).
+    """
+    cols = ["x", "y", "xdot", "ydot"]
+    demo = {}
+    for name, f in frames.items():
+        s = f[cols].to_numpy(float)
+        a = f["action"].to_numpy(int)
+        out = sim.rollout(s[0], a)
+        demo[name] = (s, a, f["reward"].to_numpy(float), np.asarray(out.state),
+                      np.asarray(out.done))
+    waits = {(w.demo, w.start): w for w in forest.excised}
+    rows = []
+    for node in forest.nodes.values():
+        member = {n: np.zeros(len(v[0]), bool) for n, v in demo.items()}
+        idx: list[tuple[str, int, bool]] = []
+        for ref in node.segments:
+            member[ref.demo][ref.start:ref.end] = True
+            end = ref.end
+            w = waits.get((ref.demo, ref.end))
+            if w is not None:  # the excised step into the hole follows this segment
+                end = w.end
+            for t in range(ref.start, end):
+                idx.append((ref.demo, t, t == ref.end - 1 and w is None))
+        pos = np.concatenate([demo[n][0][member[n]] for n in demo])
+        neg = np.concatenate([demo[n][0][~member[n]] for n in demo])
+        idx.sort(key=lambda x: (x[0], -x[1]))
+        tr = {"s": np.array([demo[n][0][t] for n, t, _ in idx]),
+              "a": np.array([demo[n][1][t] for n, t, _ in idx]),
+              "r": np.array([demo[n][2][t] for n, t, _ in idx]),
+              "s2": np.array([demo[n][3][t] for n, t, _ in idx]),
+              "done": np.array([demo[n][4][t] for n, t, _ in idx]),
+              "end": np.array([e for *_, e in idx])}
+        rows.append({"id": node.id, "parent": node.parent, "positives": pos, "negatives": neg,
+                     "transitions": tr})
+    return rows
+
+
+def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
+                cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES, pad_to: int | None = None):
+    """The option set of one tree: initiation sets fitted on the demonstration data, policies
+    initialised by ``passes`` replay episodes; padded with never-available options to
+    ``pad_to`` (so trees of different sizes batch together)."""
+    from cst_bayes.trees.skill import fit_initiation
+
+    ids = [s["id"] for s in skills]
+    n = len(skills)
+    pad = n if pad_to is None else pad_to
+    F = len(C)
+    W, b = np.zeros((pad, F)), np.full(pad, -1e6)
+    parent = np.full(pad, -1)
+    for i, s in enumerate(skills):
+        clf = fit_initiation(_phi(s["positives"], C), _phi(s["negatives"], C))
+        if clf is None:
+            b[i] = 1e6
+        else:
+            W[i], b[i] = clf.coef_[0], clf.intercept_[0]
+        parent[i] = -1 if s["parent"] is None else ids.index(s["parent"])
+    with jax.enable_x64(True):
+        opts = make_options(jnp.asarray(W), jnp.asarray(b), parent, num_actions)
+        parts = []
+        for i, s in enumerate(skills):
+            tr = s["transitions"]
+            is_root = s["parent"] is None
+            parts.append(Transitions(
+                option=jnp.full(len(tr["a"]), i), phi=jnp.asarray(_phi(tr["s"], C)),
+                action=jnp.asarray(tr["a"]), reward=jnp.asarray(tr["r"]),
+                phi2=jnp.asarray(_phi(tr["s2"], C)),
+                goal=jnp.asarray(tr["done"] if is_root else tr["end"]),
+                done=jnp.asarray(tr["done"])))
+        tr_all = Transitions(*[jnp.concatenate(x) for x in zip(*parts, strict=True)])
+        opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), cfg.option_alpha,
+                              cfg.gamma, cfg.goal_reward, passes)
+    return opts
+
+
+def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict[str, Any]]],
+          pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
+          progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+    """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
+    "seconds": {name: s}}``. CST run ``r`` uses tree ``r % len(trees)``; runs are vmapped."""
+    task, C = pinball_task(pinball_map)
+    scale = rate_scale(C)
+    A = task.num_actions
+    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}}
+    for name in agents:
+        t0 = time.perf_counter()
+        with jax.enable_x64(True):
+            if name == "cst":
+                pad = max(len(t) for t in trees)
+                sets = [cst_options(t, C, A, cfg, pad_to=pad) for t in trees]
+                per_run = [sets[r % len(sets)] for r in range(runs)]
+                opts = jax.tree.map(lambda *x: jnp.stack(x), *per_run)
+            elif name == "flat":
+                one = make_options(jnp.zeros((0, len(C))), jnp.zeros(0), np.zeros(0, int), A)
+                opts = jax.tree.map(lambda x: jnp.stack([x] * runs), one)
+            else:
+                raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
+            agent = jax.vmap(lambda o: make_agent(o, A, scale))(opts)
+            run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
+            key = jax.random.PRNGKey(seed)
+            rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
+            for e in range(episodes):
+                keys = jax.random.split(jax.random.fold_in(key, e), runs)
+                res = run(agent, keys)
+                agent = res.agent
+                rets[:, e] = np.asarray(res.ret)
+                steps[:, e] = np.asarray(res.steps)
+                if progress is not None:
+                    progress(name, e + 1, episodes)
+        out["returns"][name] = rets
+        out["steps"][name] = steps
+        out["seconds"][name] = time.perf_counter() - t0
+    return out
