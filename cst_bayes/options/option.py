@@ -84,11 +84,14 @@ def in_goal(opts: OptionSet, phi, task_done) -> jax.Array:
 def add_negative(opts: OptionSet, o, phi, rate, enabled=True) -> OptionSet:
     """One logistic-regression gradient step on the *negative* example ``phi`` for option ``o``.
 
-    The log-loss gradient of a label-0 example is ``sigmoid(z) phi``; stepping against it can
-    only lower ``z`` at ``phi`` (by ``rate sigmoid(z) (|phi|^2 + 1)``), so the update shrinks the
-    initiation set there and never adds a positive. ``enabled`` (a traced bool) turns it off.
+    The log-loss gradient of a label-0 example is ``sigmoid(z) phi`` (and ``sigmoid(z)`` for the
+    intercept); the step is normalised by ``|phi|^2 + 1`` so that ``z`` at ``phi`` falls by
+    exactly ``rate sigmoid(z)`` whatever the basis size (an unnormalised step on 256 Fourier
+    features moves ``z`` by ~65 ``rate``: one failure would erase the set around it). It can only
+    lower ``z`` at ``phi``: the update shrinks the initiation set there and never adds a
+    positive. ``enabled`` (a traced bool) turns it off.
     """
     z = opts.init_w[o] @ phi + opts.init_b[o]
-    g = jnp.where(enabled, rate * jax.nn.sigmoid(z), 0.0)
+    g = jnp.where(enabled, rate * jax.nn.sigmoid(z) / (phi @ phi + 1.0), 0.0)
     return opts._replace(init_w=opts.init_w.at[o].add(-g * phi),
                          init_b=opts.init_b.at[o].add(-g))

@@ -194,3 +194,16 @@ def test_fourier_basis_against_its_formula():
 def test_bad_parents_are_rejected():
     with pytest.raises(ValueError, match="parent"):
         make_options(jnp.zeros((2, 3)), jnp.zeros(2), [1, 1], num_actions=2)
+
+
+@float64
+def test_a_negative_lowers_the_score_at_its_state_by_rate_times_the_probability():
+    opts = options_for_corridor()._replace(init_b=jnp.array([0.3, -0.2]))
+    phi = jnp.asarray(np.random.default_rng(1).uniform(-1, 1, N))
+    z0 = np.asarray(opts.init_w @ phi + opts.init_b)
+    after = add_negative(opts, 0, phi, 0.5)
+    z1 = np.asarray(after.init_w @ phi + after.init_b)
+    assert z1[0] == pytest.approx(z0[0] - 0.5 / (1 + np.exp(-z0[0])), abs=1e-12)
+    assert z1[1] == z0[1]  # other options untouched
+    off = add_negative(opts, 0, phi, 0.5, enabled=False)
+    np.testing.assert_array_equal(off.init_w, opts.init_w)

@@ -31,7 +31,8 @@ epsilon = 0.01 at both levels (greedy tie-breaking on zero-initialised values al
 since every step costs); learning rates 0.001 with the Fourier per-function scaling
 ``1 / ||c||``; option budget 250 steps (skill chaining's failure time-out); an option's
 pseudo-reward on reaching its goal +10,000, the hole's reward, so that every option's values are
-on the task's scale; initiation-set step 0.1 per new negative.
+on the task's scale; initiation-set step 0.5 per new negative (the classifier's score at the
+failed start state falls by half its probability; :func:`~cst_bayes.options.add_negative`).
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ ORDER = 3
 
 AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     option_epsilon=0.01, budget=250, max_steps=2000, goal_reward=10_000.0,
-                    negative_rate=0.1)
+                    negative_rate=0.5)
 """The learners' settings (module docstring)."""
 
 REPLAY_PASSES = 10
