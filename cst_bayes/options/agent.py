@@ -4,7 +4,9 @@ One episode is a :func:`jax.lax.while_loop` of primitive steps, pure in its inpu
 :func:`jax.vmap` runs many independent agents (runs) at once. At every decision point the agent
 chooses, epsilon-greedily over linear values ``q_w @ phi(s)``, among the ``A`` primitive actions
 (always available) and the options whose initiation set holds ``s`` (and whose goal does not
-already hold). Then:
+already hold); greedy ties go to the last choice, so an option that can start is tried before a
+primitive action of equal value (with zero-initialised values, the first decision at a state
+starts a skill rather than pushing the ball away from it). Then:
 
 * **Top level: SMDP Q-learning** (Bradtke & Duff 1995; Sutton, Precup & Singh 1999). When the
   choice ``c`` made at ``s`` ends after ``k`` steps at ``s'`` with discounted reward
@@ -116,10 +118,12 @@ def make_agent(options: OptionSet, num_actions: int, scale, q_w=None) -> Agent:
     return Agent(jnp.asarray(q_w), options, jnp.asarray(scale, options.init_w.dtype))
 
 
-def egreedy(values, mask, epsilon, key):
-    """Epsilon-greedy over the entries where ``mask`` holds (the first maximum when greedy)."""
+def egreedy(values, mask, epsilon, key, last: bool = False):
+    """Epsilon-greedy over the entries where ``mask`` holds (the first maximum when greedy, the
+    last with ``last``)."""
     k1, k2 = jax.random.split(key)
-    greedy = jnp.argmax(jnp.where(mask, values, -jnp.inf))
+    v = jnp.where(mask, values, -jnp.inf)
+    greedy = v.shape[0] - 1 - jnp.argmax(v[::-1]) if last else jnp.argmax(v)
     rand = jax.random.categorical(k2, jnp.where(mask, 0.0, -jnp.inf))
     return jnp.where(jax.random.uniform(k1) < epsilon, rand, greedy)
 
@@ -149,7 +153,7 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         key, kc, ka, ks = jax.random.split(c["key"], 4)
         phi = task.features(c["env"])
         need = c["choice"] < 0
-        new_choice = egreedy(ag.q_w @ phi, available(opts, phi, A), cfg.epsilon, kc)
+        new_choice = egreedy(ag.q_w @ phi, available(opts, phi, A), cfg.epsilon, kc, last=True)
         choice = jnp.where(need, new_choice, c["choice"])
         phi0 = jnp.where(need, phi, c["phi0"])
         R = jnp.where(need, 0.0, c["R"])
