@@ -148,10 +148,12 @@ def skill_data(forest, frames: dict[str, Any], sim) -> list[dict[str, Any]]:
 
 
 def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
-                cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES, pad_to: int | None = None):
+                cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES, pad_to: int | None = None,
+                replay_alpha: float | None = None):
     """The option set of one tree: initiation sets fitted on the demonstration data, policies
     initialised by ``passes`` replay episodes; padded with never-available options to
-    ``pad_to`` (so trees of different sizes batch together)."""
+    ``pad_to`` (so trees of different sizes batch together). The replay's learning rate is
+    ``replay_alpha`` (default: the online ``cfg.option_alpha``)."""
     from cst_bayes.trees.skill import fit_initiation
 
     ids = [s["id"] for s in skills]
@@ -180,14 +182,16 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
                 goal=jnp.asarray(tr["done"] if is_root else tr["end"]),
                 done=jnp.asarray(tr["done"])))
         tr_all = Transitions(*[jnp.concatenate(x) for x in zip(*parts, strict=True)])
-        opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), cfg.option_alpha,
+        rate = cfg.option_alpha if replay_alpha is None else replay_alpha
+        opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), rate,
                               cfg.gamma, cfg.goal_reward, passes)
     return opts
 
 
 def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict[str, Any]]],
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
-          progress: Callable[[str, int, int], None] | None = None) -> dict[str, Any]:
+          progress: Callable[[str, int, int], None] | None = None,
+          replay_alpha: float | None = None) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
     "seconds": {name: s}}``. CST run ``r`` uses tree ``r % len(trees)``; runs are vmapped."""
     task, C = pinball_task(pinball_map)
@@ -199,7 +203,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         with jax.enable_x64(True):
             if name == "cst":
                 pad = max(len(t) for t in trees)
-                sets = [cst_options(t, C, A, cfg, pad_to=pad) for t in trees]
+                sets = [cst_options(t, C, A, cfg, pad_to=pad, replay_alpha=replay_alpha)
+                        for t in trees]
                 per_run = [sets[r % len(sets)] for r in range(runs)]
                 opts = jax.tree.map(lambda *x: jnp.stack(x), *per_run)
             elif name == "flat":
