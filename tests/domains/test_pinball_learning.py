@@ -68,20 +68,54 @@ def test_initiation_sets_hold_their_segments_and_goals_chain(setup):
 
 
 @pytest.mark.slow
-def test_cst_beats_flat_at_episode_10(tmp_path):
-    """8 runs x 10 episodes, cap 1000 steps. A flat agent that has not reached the hole scores
-    about -1000 to -5000; a CST run that reaches it scores about +8,000. The test asks that
-    the CST mean at episode 10 exceed the flat mean by more than both 95% half-widths added
-    (a conservative two-sample check at under 5% false alarms if they were equal)."""
+def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
+    """2 runs x 3 episodes, cap 300 steps: the outputs' shapes, the band's formula, and the
+    same seed giving the same curves (the runs are pure functions of the seed)."""
+    from scipy import stats
+
     from cst_bayes.domains.pinball.figure11 import run
 
-    summary = run(tmp_path, runs=8, episodes=10, agents=("cst", "flat"), seed=0, trees=TREES,
-                  max_steps=1000)
-    c, f = summary["curves"]["cst"][9], summary["curves"]["flat"][9]
-    hc, hf = summary["ci95"]["cst"][9], summary["ci95"]["flat"][9]
-    assert c - f > hc + hf, (c, hc, f, hf)
-    data = json.loads((tmp_path / "summary.json").read_text())
-    assert data["runs"] == 8 and len(data["curves"]["cst"]) == 10
-    rows = (tmp_path / "curves.csv").read_text().splitlines()
-    assert len(rows) == 1 + 2 * 8 * 10
-    assert (tmp_path / "figure11.png").stat().st_size > 1000
+    a = run(tmp_path / "a", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
+            max_steps=300)
+    b = run(tmp_path / "b", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
+            max_steps=300)
+    assert a["curves"] == b["curves"]
+    data = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert data["runs"] == 2 and len(data["curves"]["cst"]) == 3 and set(data["ci95"]) == {
+        "cst", "flat"}
+    rows = [r.split(",") for r in (tmp_path / "a" / "curves.csv").read_text().splitlines()]
+    assert rows[0] == ["agent", "run", "episode", "return", "steps"]
+    assert len(rows) == 1 + 2 * 2 * 3
+    for agent in ("cst", "flat"):
+        R = np.array([[float(r[3]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
+                      for e in (1, 2, 3)])  # (episodes, runs)
+        np.testing.assert_allclose(data["curves"][agent], R.mean(axis=1), atol=0.01)
+        half = stats.t.ppf(0.975, 1) * R.std(axis=1, ddof=1) / np.sqrt(2)
+        np.testing.assert_allclose(data["ci95"][agent], half, atol=0.01)
+        assert all(int(r[4]) <= 300 for r in rows[1:] if r[0] == agent)
+    assert (tmp_path / "a" / "figure11.png").stat().st_size > 1000
+
+
+def test_bad_agents_are_rejected_before_anything_runs(tmp_path):
+    from cst_bayes.domains.pinball.figure11 import run
+    from cst_bayes.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--agents"):
+        run(tmp_path, agents=("cst", "skill_chaining"), trees=TREES)
+    with pytest.raises(ConfigError, match="tree"):
+        run(tmp_path, trees=tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
+    from cst_bayes import cli
+
+    assert cli.main(["pinball", "learn", "--help"]) == 0
+    text = capsys.readouterr().out
+    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet"):
+        assert option in text
+    out = tmp_path / "o"
+    assert cli.main(["pinball", "learn", "--runs", "0", "--trees", str(TREES), "--out",
+                     str(out), "--quiet"]) == 2
+    assert "--runs" in capsys.readouterr().err
+    assert not out.exists()

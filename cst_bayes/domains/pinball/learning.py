@@ -28,8 +28,11 @@ follows. The top level starts at zero.
 in their text, which is not in our corpus; the values below are our choices, the paper's
 reference point being "as in Konidaris and Barto [2009b]": gamma = 1 (the task is episodic);
 epsilon = 0.01 at both levels (greedy tie-breaking on zero-initialised values already explores,
-since every step costs); learning rates 0.001 with the Fourier per-function scaling
-``1 / ||c||``; option budget 250 steps (skill chaining's failure time-out); an option's
+since every step costs); learning rates 0.01 with the Fourier per-function scaling ``1 / ||c||``
+(measured: 0.001 learned nothing visible in 20 episodes, and 0.001-rate replay left the policies'
+values far below the goal bonus); option budget 100 steps, about 1.5 times the longest
+demonstrated segment (69 steps: a skill that has not reached its goal by then has lost the
+ball's line; 250 burned more of each episode per failure); an option's
 pseudo-reward on reaching its goal +10,000, the hole's reward, so that every option's values are
 on the task's scale; initiation-set step 0.5 per new negative (the classifier's score at the
 failed start state falls by half its probability; :func:`~cst_bayes.options.add_negative`).
@@ -55,8 +58,8 @@ __all__ = ["ORDER", "AGENT", "REPLAY_PASSES", "pinball_task", "scale_state", "sk
 ORDER = 3
 """Fourier order of every linear function here (the merge basis, 256 functions)."""
 
-AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
-                    option_epsilon=0.01, budget=250, max_steps=2000, goal_reward=10_000.0,
+AGENT = AgentConfig(alpha=0.01, option_alpha=0.01, gamma=1.0, epsilon=0.01,
+                    option_epsilon=0.01, budget=100, max_steps=2000, goal_reward=10_000.0,
                     negative_rate=0.5)
 """The learners' settings (module docstring)."""
 
