@@ -1,0 +1,121 @@
+"""Options from a Pinball skill tree, and CST agents against a flat agent (Figure 11)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cst_bayes.domains.pinball.figure11 import load_trees
+from cst_bayes.domains.pinball.learning import AGENT, cst_options, pinball_task, scale_state
+from cst_bayes.domains.pinball.maps import load_map
+from cst_bayes.domains.pinball.sim import Pinball
+from cst_bayes.options import can_initiate, in_goal
+from cst_bayes.options.fourier import features
+
+TREES = Path(__file__).parent.parent / "fixtures" / "pinball_trees"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    m = load_map("hard_two_starts")
+    return m, Pinball(m), load_trees(TREES, Pinball(m))
+
+
+def test_skill_data_covers_each_demonstration_once(setup):
+    m, sim, trees = setup
+    (skills,) = trees
+    assert len(skills) == 9
+    for s in skills:
+        assert len(s["positives"]) + len(s["negatives"]) == 148 + 136
+    # every demonstrated transition belongs to exactly one skill (the excised step into the
+    # hole to the root's), and exactly the two final ones end the task
+    n = sum(len(s["transitions"]["a"]) for s in skills)
+    assert n == 148 + 136
+    assert sum(int(s["transitions"]["done"].sum()) for s in skills) == 2
+    root = [s for s in skills if s["parent"] is None]
+    assert len(root) == 1 and root[0]["transitions"]["done"].sum() == 2
+
+
+def test_initiation_sets_hold_their_segments_and_goals_chain(setup):
+    m, sim, (skills,) = setup
+    task, C = pinball_task(m)
+    with jax.enable_x64(True):
+        opts = cst_options(skills, C, 5, AGENT, passes=10)
+        f = jax.vmap(lambda s: features(scale_state(s), C))
+        for i, s in enumerate(skills):
+            inside = np.asarray(jax.vmap(lambda p: can_initiate(opts, p))(
+                f(jnp.asarray(s["positives"]))))[:, i]
+            # tolerance: a linear classifier on 256 features separates most, not all, states
+            assert inside.mean() > 0.8, (s["id"], inside.mean())
+            if s["parent"] is not None:
+                # the segment's last state leads into the parent's initiation set
+                tr = s["transitions"]
+                last = tr["s2"][tr["end"]]
+                goal = np.asarray(jax.vmap(lambda p: in_goal(opts, p, False))(
+                    f(jnp.asarray(last))))[:, i]
+                assert goal.mean() >= 0.5, (s["id"], goal)
+        # replay gave the policies values: the demonstrated action's value is positive (the goal
+        # bonus reached back) at most demonstrated states of each skill
+        for i, s in enumerate(skills):
+            tr = s["transitions"]
+            q = np.asarray(jnp.einsum("af,nf->na", opts.policy_w[i], f(jnp.asarray(tr["s"]))))
+            assert (q[np.arange(len(q)), tr["a"]] > 0).mean() > 0.5
+
+
+@pytest.mark.slow
+def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
+    """2 runs x 3 episodes, cap 300 steps: the outputs' shapes, the band's formula, and the
+    same seed giving the same curves (the runs are pure functions of the seed)."""
+    from scipy import stats
+
+    from cst_bayes.domains.pinball.figure11 import run
+
+    a = run(tmp_path / "a", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
+            max_steps=300)
+    b = run(tmp_path / "b", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
+            max_steps=300)
+    assert a["curves"] == b["curves"]
+    data = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert data["runs"] == 2 and len(data["curves"]["cst"]) == 3 and set(data["ci95"]) == {
+        "cst", "flat"}
+    rows = [r.split(",") for r in (tmp_path / "a" / "curves.csv").read_text().splitlines()]
+    assert rows[0] == ["agent", "run", "episode", "return", "steps"]
+    assert len(rows) == 1 + 2 * 2 * 3
+    for agent in ("cst", "flat"):
+        R = np.array([[float(r[3]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
+                      for e in (1, 2, 3)])  # (episodes, runs)
+        np.testing.assert_allclose(data["curves"][agent], R.mean(axis=1), atol=0.01)
+        half = stats.t.ppf(0.975, 1) * R.std(axis=1, ddof=1) / np.sqrt(2)
+        np.testing.assert_allclose(data["ci95"][agent], half, atol=0.01)
+        assert all(int(r[4]) <= 300 for r in rows[1:] if r[0] == agent)
+    assert (tmp_path / "a" / "figure11.png").stat().st_size > 1000
+
+
+def test_bad_agents_are_rejected_before_anything_runs(tmp_path):
+    from cst_bayes.domains.pinball.figure11 import run
+    from cst_bayes.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--agents"):
+        run(tmp_path, agents=("cst", "skill_chaining"), trees=TREES)
+    with pytest.raises(ConfigError, match="tree"):
+        run(tmp_path, trees=tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
+    from cst_bayes import cli
+
+    assert cli.main(["pinball", "learn", "--help"]) == 0
+    text = capsys.readouterr().out
+    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet"):
+        assert option in text
+    out = tmp_path / "o"
+    assert cli.main(["pinball", "learn", "--runs", "0", "--trees", str(TREES), "--out",
+                     str(out), "--quiet"]) == 2
+    assert "--runs" in capsys.readouterr().err
+    assert not out.exists()
