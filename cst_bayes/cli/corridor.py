@@ -7,26 +7,14 @@ pybullet (it prints a banner), so the domain is imported only when the subcomman
 from __future__ import annotations
 
 import argparse
-import sys
+
+from cst_bayes.cli.guard import add_robot_experiment_options, run_robot_experiment
 
 
 def _run(args: argparse.Namespace) -> int:
     from cst_bayes.domains.corridor.experiment import run
-    from cst_bayes.errors import ConfigError
 
-    if args.demos < 1:
-        raise ConfigError(f"--demos must be >= 1, got {args.demos}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-    if args.replay_trials < 0:
-        raise ConfigError(f"--replay-trials must be >= 0 (0 skips the replay), "
-                          f"got {args.replay_trials}")
-
-    def say(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    summary = run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
-                  progress=None if args.quiet else say, replay_trials=args.replay_trials)
+    summary = run_robot_experiment(run, args)
     if not args.quiet:
         print(f"{summary['discarded']} of {args.demos} runs discarded; "
               f"{summary['table1_matches']}/{summary['usable']} usable demonstrations segment "
@@ -44,11 +32,9 @@ def register(subparsers) -> None:
                     "rest with CST, replay the skills, and write summary.json, table1.md, the "
                     "demonstrations (CSV + config.toml) and figures into --out. Exits non-zero "
                     "without writing results when no run is usable.")
-    p.add_argument("--demos", type=int, default=12, help="teleoperated runs (default 12)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the runs and the detector")
-    p.add_argument("--out", default="out", help="output directory (default out/)")
-    p.add_argument("--replay-trials", type=int, default=10,
-                   help="replays per skill and demonstration count (default 10; 0 skips)")
-    p.add_argument("--render", action="store_true", help="also render the world (TinyRenderer)")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_robot_experiment_options(
+        p, demos=12, demos_help="teleoperated runs (default 12)",
+        seed_help="seed of the runs and the detector", replay_trials=10,
+        replay_help="replays per skill and demonstration count (default 10; 0 skips)",
+        render_help="also render the world (TinyRenderer)")
     p.set_defaults(func=_run)

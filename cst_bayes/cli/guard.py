@@ -76,3 +76,43 @@ def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
     return 0 if code is None else int(code)
+
+
+def add_robot_experiment_options(parser: argparse.ArgumentParser, *, demos: int, demos_help: str,
+                                 seed_help: str, replay_trials: int, replay_help: str,
+                                 render_help: str) -> None:
+    """The options every simulated-robot experiment command shares (``red-room``, ``corridor``).
+
+    ``--demos``, ``--seed``, ``--out``, ``--replay-trials``, ``--render`` and ``--quiet``; the
+    defaults and help texts are the command's own.
+    """
+    parser.add_argument("--demos", type=int, default=demos, help=demos_help)
+    parser.add_argument("--seed", type=int, default=0, help=seed_help)
+    parser.add_argument("--out", default="out", help="output directory (default out/)")
+    parser.add_argument("--replay-trials", type=int, default=replay_trials, help=replay_help)
+    parser.add_argument("--render", action="store_true", help=render_help)
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace) -> dict:
+    """Check the options of :func:`add_robot_experiment_options` and call the domain's ``run``.
+
+    Raises:
+        ConfigError: ``--demos < 1``, ``--seed < 0`` or ``--replay-trials < 0``, naming the
+            option.
+    """
+    from cst_bayes.errors import ConfigError
+
+    if args.demos < 1:
+        raise ConfigError(f"--demos must be >= 1, got {args.demos}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.replay_trials < 0:
+        raise ConfigError(f"--replay-trials must be >= 0 (0 skips the replay), "
+                          f"got {args.replay_trials}")
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    return run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
+               progress=None if args.quiet else say, replay_trials=args.replay_trials)

@@ -7,26 +7,14 @@ pybullet (it prints a banner), so the domain is imported only when the subcomman
 from __future__ import annotations
 
 import argparse
-import sys
+
+from cst_bayes.cli.guard import add_robot_experiment_options, run_robot_experiment
 
 
 def _run(args: argparse.Namespace) -> int:
     from cst_bayes.domains.red_room.experiment import run
-    from cst_bayes.errors import ConfigError
 
-    if args.demos < 1:
-        raise ConfigError(f"--demos must be >= 1, got {args.demos}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-    if args.replay_trials < 0:
-        raise ConfigError(f"--replay-trials must be >= 0 (0 skips the replay), "
-                          f"got {args.replay_trials}")
-
-    def say(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    summary = run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
-                  progress=None if args.quiet else say, replay_trials=args.replay_trials)
+    summary = run_robot_experiment(run, args)
     if not args.quiet:
         print(f"{summary['table2_matches']}/{args.demos} demonstrations match Table 2; "
               f"{summary['skills']} skills in {summary['trees']} tree(s); outputs in {args.out}")
@@ -42,12 +30,10 @@ def register(subparsers) -> None:
                     "summary.json, table2.md, the demonstrations and figures into --out. If "
                     "learning does not find the optimal controller sequence, says so in one "
                     "line and exits with status 2 before recording any demonstration.")
-    p.add_argument("--demos", type=int, default=5, help="number of demonstrations (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="seed of learning and demonstrations")
-    p.add_argument("--out", default="out", help="output directory (default out/)")
-    p.add_argument("--replay-trials", type=int, default=20,
-                   help="replays of each skill and of the whole chain from perturbed starts, "
-                        "per policy kind (default 20; 0 skips the replay)")
-    p.add_argument("--render", action="store_true", help="also render the room (TinyRenderer)")
-    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_robot_experiment_options(
+        p, demos=5, demos_help="number of demonstrations (default 5)",
+        seed_help="seed of learning and demonstrations", replay_trials=20,
+        replay_help="replays of each skill and of the whole chain from perturbed starts, "
+        "per policy kind (default 20; 0 skips the replay)",
+        render_help="also render the room (TinyRenderer)")
     p.set_defaults(func=_run)
