@@ -107,39 +107,36 @@ def test_until_phase_runs_only_that_phase() -> None:
         start = bearing()
         res = run_controller(sim, "navigate_button", until_phase="align")
         assert res.success and res.phases == ["navigate_button:align"]
-        # the align phase backs onto the button's normal at its pre-approach distance,
-        # turning to face the button at the end
+        # the align phase drives onto the button's normal (x = const: it is on the north
+        # wall) at its pre-approach distance
         x, y, th = sim.pose()
         px, py = spec.pre_xy * 100
-        assert abs(y - spec.marker[1] * 100) < NAV_TOL_CM
+        assert abs(x - spec.marker[0] * 100) < NAV_TOL_CM
         assert np.hypot(x - px, y - py) < 3.0
-        assert abs(bearing()) < 0.2 and abs(start) > 0.5
+        assert abs(bearing()) < 0.6 and abs(start) < np.pi
         res = run_controller(sim, "navigate_button")  # aligned: only the approach is left
         assert res.phases == ["navigate_button:approach"]
         assert_at(sim, "button")
 
 
-def test_align_holds_the_bearing_and_approach_is_straight() -> None:
-    """Each navigation phase is one motion: the align phase holds the object's bearing (up to
-    a slow steering correction) while the distance changes at a constant rate, then turns quickly
-    to face it; the approach drives straight at constant speed, without turning first."""
+def test_align_keeps_a_constant_radial_rate_and_approach_is_straight() -> None:
+    """Each navigation phase is one motion: the align phase changes the object's distance at
+    a constant rate (turning toward it first, and steering onto the spiral that meets its
+    normal); the approach drives straight at constant speed."""
     from cst_bayes.domains.red_room import record_demonstration
+    from cst_bayes.domains.red_room.controllers import R_ALIGN
 
     with RedRoom(seed=1, noise=False) as sim:
         frame = record_demonstration(sim)
     for obj in ("button", "handle", "entrance"):
         align = frame[frame["controller"] == f"navigate_{obj}:align"]
-        hold = align[align["act_w"].abs() < 0.5]
-        angle = hold[f"torso_{obj}_angle"].to_numpy()
-        assert np.ptp(angle) < 0.05, obj  # the bearing is held within ~3 degrees
-        assert len(align) - len(hold) <= 3, obj  # the quick turn takes a step or two
-        radial = np.diff(align[f"torso_{obj}_dist"].to_numpy())
-        assert np.allclose(radial[3:-1], radial[3:-1].mean(), atol=0.05), obj
+        radial = -np.diff(align[f"torso_{obj}_dist"].to_numpy())
+        # after the turn toward the object (at most 8 steps), up to the last step
+        assert np.allclose(radial[8:-1], R_ALIGN / 8, atol=0.05), obj
         phase = "through" if obj == "entrance" else "approach"
         appr = frame[frame["controller"] == f"navigate_{obj}:{phase}"]
         assert (appr["act_v"] > 0).all() and appr["act_w"].abs().max() < 0.3, obj
         moving = appr
         speed = -np.diff(moving[f"torso_{obj}_dist"].to_numpy())
-        # constant speed once the wheels have reversed and spun up (5 steps), up to the
-        # shortened last step
+        # constant speed once the wheels have spun up (5 steps), up to the shortened last step
         assert np.allclose(speed[5:-1], speed[5:-1].mean(), atol=0.02), obj

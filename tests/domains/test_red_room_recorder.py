@@ -62,16 +62,16 @@ def test_demonstration_follows_the_10_skills(demo: pd.DataFrame) -> None:
     acts_hand = demo[["act_hand_dx", "act_hand_dy", "act_hand_dz"]]
     assert (acts_hand[~hand] == 0.0).all().all()
     assert (demo[["act_v", "act_w"]][hand] == 0.0).all().all()
-    # distinct motions: aligns back away holding the object's bearing, then turn quickly to
-    # face it; approaches drive straight at it
+    # distinct motions: aligns close the object's distance at a constant rate (3 cm/s: 0.375 cm
+    # a step, up to the sensing noise), turning to it first; approaches drive straight at it
+    # twice as fast
     for obj in ("button", "handle", "entrance"):
         phase = "through" if obj == "entrance" else "approach"
         app = demo[demo["controller"] == f"navigate_{obj}:{phase}"]
         ali = demo[demo["controller"] == f"navigate_{obj}:align"]
-        assert (ali["act_v"] < 0).all()
-        hold = ali[ali["act_w"].abs() < 0.5]
-        assert len(ali) - len(hold) <= 3
-        assert np.ptp(hold[f"torso_{obj}_angle"].to_numpy()) < 0.5  # held (noisy sensing)
+        dist = ali[f"torso_{obj}_dist"].to_numpy()
+        rate = (dist[0] - dist[-1]) / (len(dist) - 1)
+        assert abs(rate - 0.375) < 0.03, (obj, rate)
         assert (app["act_v"] > 0).all()
         assert app[f"torso_{obj}_angle"].iloc[2:].abs().max() < 0.2
         assert app["act_w"].abs().max() < 0.3

@@ -75,11 +75,14 @@ def test_wrong_hand_motions_do_nothing(sim: RedRoom) -> None:
 
 def test_button_needs_enough_force(sim: RedRoom) -> None:
     bc = sim.bc
-    point = list(OBJECT_SPECS["button"].marker)
+    spec = OBJECT_SPECS["button"]
+    point = list(spec.marker)
+    into = [-c for c in spec.normal]  # into the wall
 
     def push(newtons: float, seconds: float = 2.0) -> None:
+        force = [newtons * into[0], newtons * into[1], 0.0]
         for _ in range(int(seconds * sim.physics_hz)):
-            bc.applyExternalForce(sim.room, BUTTON_LINK, [newtons, 0, 0], point, bc.WORLD_FRAME)
+            bc.applyExternalForce(sim.room, BUTTON_LINK, force, point, bc.WORLD_FRAME)
             bc.stepSimulation()
             sim.logic.update()
 

@@ -44,19 +44,19 @@ def test_logging_is_8_hz_of_simulated_time() -> None:
 
 
 def test_features_match_the_geometry_without_noise() -> None:
-    pose = (250.0, 150.0, 0.3)
+    pose = (250.0, 150.0, 1.2)
     with RedRoom(seed=0, noise=False, pose=pose) as sim:
         sim.set_pose(*pose)
         sim.step("torso", (0.0, 0.0))
         row = sim.observe()
         assert math.hypot(row["x"] - pose[0], row["y"] - pose[1]) < SETTLE_CM
         assert abs(row["theta"] - pose[2]) < SETTLE_RAD
-        # button at (353, 205) cm: 116.8 cm away, 0.19 rad to the left of the heading
+        # button at (200, 243) cm: 105.6 cm away, 0.86 rad to the left of the heading
         assert row["button_visible"] == 1.0
-        nominal = math.hypot(353.0 - 250.0, 205.0 - 150.0)
+        nominal = math.hypot(200.0 - 250.0, 243.0 - 150.0)
         assert row["torso_button_dist"] == pytest.approx(nominal, abs=SETTLE_CM)
         assert row["torso_button_angle"] == pytest.approx(
-            math.atan2(55.0, 103.0) - 0.3, abs=SETTLE_RAD)
+            math.atan2(93.0, -50.0) - 1.2, abs=SETTLE_RAD)
         for obj in OBJECTS:
             if not row[f"{obj}_visible"]:
                 continue
@@ -68,7 +68,7 @@ def test_features_match_the_geometry_without_noise() -> None:
 
 
 def test_objects_out_of_view_are_held_and_flagged() -> None:
-    with RedRoom(seed=0, noise=False, pose=(250.0, 150.0, 0.5)) as sim:
+    with RedRoom(seed=0, noise=False, pose=(250.0, 150.0, 1.6)) as sim:
         sim.recording = True
         for _ in range(72):  # turn right by ~2.2 rad: the button leaves the field of view
             sim.step("torso", (0.0, -0.25))

@@ -3,19 +3,16 @@
 Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases,
 "aligning the robot with the normal of the target object, then moving toward that feature":
 
-1. ``align``: drive (in reverse in the demonstrations: the robot backs away from the wall it
-   faces) holding the object at the bearing it has when the controller starts (a deviated
-   pursuit: the head fixates the object, the base keeps it at a constant angle, steering the
-   angle slowly so that the robot meets the object's normal at its pre-approach distance),
-   then, a step before the normal, turn quickly (:data:`W_TURN`) to face the object while still
-   moving, the speed scaled so that the distance keeps changing at the same rate. Holding the
-   bearing, the distance changes at a constant rate and the azimuth about the object
-   monotonically (:func:`hold_bearing_plan`); the direction is the one that turns the azimuth
-   toward the normal. If the current bearing cannot reach the normal (too close to the heading
-   axis, or it would meet the normal too near or too far), the robot first turns in place to
-   hold 45 degrees; the demonstrations never need this. Skipped when the robot already stands
-   on the normal (e.g. the switch right after driving through the entrance). Crossing the east
-   wall (exploration only), the robot first drives to the doorway's axis.
+1. ``align``: close (or, from nearer, open) the distance to the object at the constant rate
+   :data:`R_ALIGN` (3 cm/s) along the logarithmic spiral about the object that meets its normal
+   at the pre-approach distance (:func:`spiral_bearing`, re-planned every step; the head
+   fixates the object, the base holds it at the spiral's bearing). Each step the speed is the
+   one that keeps the distance on its schedule for the current bearing, so the robot turns
+   toward the object while it moves (at most :data:`W_ALIGN`, 3 rad/s; after a hand skill the
+   next object is behind the robot: it reverses while turning) and the distance changes at the
+   same rate throughout. Skipped when the robot already stands on the normal (e.g. the switch
+   right after driving through the entrance). Crossing the east wall (exploration only), the
+   robot first drives to the doorway's axis.
 2. ``approach`` (``through`` for the entrance): drive straight at the object at constant speed
    (:data:`APPROACH_SPEED`), steering at it, to arm's reach (for the entrance: until the robot
    stands inside the compartment); if the align phase was skipped and the robot does not face
@@ -23,9 +20,10 @@ Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in 
    that it stops on its goal: no slow-down.
 
 So in the object's (distance, angle) coordinates each phase is one motion whose return (time
-to go) is an affine function of the distance, and the phases meet where the distance stops
-growing and starts falling: the shape CST's value regression fits with one segment per phase,
-with a sharp changepoint between them (docs/red_room.md).
+to go) is an affine function of the distance alone (the same function from every start pose),
+and the phases meet where the distance's rate jumps from 3 to 7 cm/s (to 2.5 cm/s from the
+entrance to the switch): the shape CST's value regression fits with one segment per phase, with
+a sharp changepoint between them (docs/red_room.md).
 
 While a navigation controller runs, the head fixates its target (``sim.gaze``); while a hand
 controller runs, the head fixates the object the robot is at.
@@ -42,9 +40,10 @@ button or the switch is ``hand_extend`` then ``hand_forward``; pulling the handl
 Every controller is a generator of :class:`Command` that returns whether it succeeded; it
 reads the robot's pose from the simulator (perfect localisation) and fails on a timeout, when
 its target is not visible, or when the base is blocked (commanded forwards, not moving).
-Controllers run at the 8 Hz control rate. Speeds: 7 cm/s in the align phases and through the
-entrance, 5 cm/s approaching the button and the handle, 2.5 cm/s approaching the switch,
-6 rad/s quick turns, 0.25 rad/s other turns in place, 4 cm/s hand motion.
+Controllers run at the 8 Hz control rate. Speeds: a radial 3 cm/s in the align phases (at most
+7 cm/s), 7 cm/s approaching the button and the handle and through the entrance, 2.5 cm/s
+approaching the switch, 6 rad/s quick turns, 0.25 rad/s other turns in place, 4 cm/s hand
+motion.
 """
 
 from __future__ import annotations
@@ -56,13 +55,10 @@ import numpy as np
 
 from cst_bayes.domains.red_room.robot import EXTENDED, RETRACTED
 from cst_bayes.domains.red_room.room import (
-    COMPARTMENT_X,
-    COMPARTMENT_Y,
     DOOR_Y,
     OBJECT_SPECS,
     OBJECTS,
     ROOM_X,
-    ROOM_Y,
     WALL_T,
 )
 from cst_bayes.domains.red_room.sensing import wrap
@@ -71,21 +67,35 @@ from cst_bayes.domains.red_room.sim import RedRoom
 __all__ = [
     "Command", "ControllerResult", "CONTROLLERS", "HAND_PRIMITIVES", "HAND_LABELS",
     "run_controller", "controller_factory", "V_NAV", "APPROACH_SPEED", "W_NAV", "EXTEND_SPEED",
-    "HAND_SPEED", "hold_bearing_plan", "landing_radius", "BearingPlan",
+    "HAND_SPEED", "R_ALIGN", "spiral_bearing",
 ]
 
 V_NAV = 7.0
 """Speed of the align phases and of driving through the entrance (cm/s)."""
-APPROACH_SPEED: dict[str, float] = {"button": 5.0, "handle": 5.0, "entrance": 7.0,
+APPROACH_SPEED: dict[str, float] = {"button": 7.0, "handle": 7.0, "entrance": 7.0,
                                     "switch": 2.5}
 """Speed (cm/s) of each object's approach phase (``through`` for the entrance). Approaching an
-object to act on it is slower than the align phases; driving through the doorway is not; the
-switch, in the confined compartment, is approached slowest, so that the change of speed marks
-where driving through the entrance ends (the two phases drive straight along the same line)."""
+object closes its distance more than twice as fast as the align phase did (:data:`R_ALIGN`),
+so that the change of rate marks where the align ends; the switch, in the confined compartment,
+is approached slowest, so that the change of speed marks where driving through the entrance
+ends (the two phases drive straight along the same line)."""
+R_ALIGN = 3.0
+"""Rate (cm/s) at which the align phases change the object's distance."""
+V_ALIGN_MAX = 7.0
+"""Largest speed of the align phases (cm/s): the rate :data:`R_ALIGN` is kept while the
+object's bearing is within ``arccos(R_ALIGN / V_ALIGN_MAX)`` (64 degrees) of the heading axis."""
+W_ALIGN = 6.0
+"""Largest turn rate of the align phases (rad/s): the opening turn onto the spiral's bearing
+runs at this rate (see :func:`_align`)."""
+W_ALIGN_STEP = 3.0
+"""Largest increase of the turn rate from one step to the next in the opening turn (rad/s):
+starting a turn in place at 6 rad/s at once lets the base slip by about 1 cm, 3 then 6 rad/s
+by 0.5 cm (``scratch``-free measurement in docs/red_room.md)."""
+TURN_OPEN_DONE = 0.05
+"""Bearing error (rad) at which the align's opening turn in place ends (the spiral's bearing
+feedback steers out the rest while driving)."""
 W_NAV = 0.25
 """Turn rate of the navigation controllers when turning in place (rad/s)."""
-W_MAX_TRACK = 0.30
-"""Largest turn rate while holding a bearing (rad/s)."""
 W_TURN = 6.0
 """Turn rate of the quick turn in place that starts the approach phase (rad/s)."""
 TURN_DONE = 0.15
@@ -265,87 +275,44 @@ def _aligned(sim: RedRoom, obj: str) -> bool:
     return lateral < 0.04 and spec.reach + 0.02 < along < ALIGNED_MAX
 
 
-@dataclass(frozen=True)
-class BearingPlan:
-    """How the align phase reaches an object's normal by holding a constant bearing.
+def spiral_bearing(rho: float, psi: float, pre: float, direction: int) -> float:
+    """The bearing (rad, object relative to the heading, positive left) that, held constant,
+    takes the robot from polar coordinates ``(rho, psi)`` about an object onto its normal at
+    distance ``pre``.
 
-    Attributes:
-        bearing: the bearing (rad, object relative to the heading, positive left) to hold.
-        direction: +1 forwards, -1 in reverse.
-        rho_end: the distance (m) from the object at which the robot meets its normal.
-        rotate: whether the robot must first turn in place to ``bearing`` (the current
-            bearing cannot reach the normal: a fallback, never needed in the demonstrations).
-    """
-
-    bearing: float
-    direction: int
-    rho_end: float
-    rotate: bool
-
-
-def hold_bearing_plan(rho: float, psi: float, alpha: float, reach: float,
-                      rho_max: float = 2.6) -> BearingPlan:
-    """Plan the align phase from the robot's polar coordinates about an object.
-
-    Driving at constant speed ``v`` (``direction * V_NAV``) with the object held at bearing
-    ``alpha`` (a deviated pursuit, a logarithmic spiral about the object), the distance changes
-    at the constant rate ``-v cos(alpha)`` and the azimuth at ``v sin(alpha) / rho``, so
-    ``d psi / d rho = -tan(alpha) / rho``: the robot meets the normal (``psi = 0``) at
-    ``rho_end = rho exp(psi / tan(alpha))``. The direction is the one whose azimuth change has
-    the sign of ``-psi``; the current bearing is kept if it is at least 10 degrees from the
-    heading axis and meets the normal between ``reach + 0.3 m`` and ``rho_max``. Otherwise
-    (never in the demonstrations) the robot first turns in place to hold 45 degrees forwards.
+    Holding the bearing ``alpha`` while driving at speed ``v`` (a deviated pursuit, a
+    logarithmic spiral about the object), the distance changes at ``-v cos(alpha)`` and the
+    azimuth at ``v sin(alpha) / rho``, so ``d psi / d log(rho) = -tan(alpha)``: the spiral
+    through ``(rho, psi)`` and ``(pre, 0)`` has ``tan(alpha) = psi / log(pre / rho)``, driven
+    forwards (``direction`` +1) when ``rho > pre`` and in reverse (-1) when ``rho < pre``. Once
+    ``rho`` has reached ``pre`` (or nearly), the bearing is the one that circles the object
+    (``+-(90 - 3)`` degrees) toward its normal, or 0 when it already stands on the normal
+    (within 3 cm).
 
     Args:
         rho: distance to the object (m).
         psi: the robot's azimuth about the object, from its normal (rad, counter-clockwise).
-        alpha: the object's current bearing (rad, positive left).
-        reach: the object's reach distance (m).
-        rho_max: the farthest acceptable meeting distance (m): the robot must stay clear of
-            the walls (:func:`_free_along_normal`).
+        pre: the distance (m) at which to meet the normal.
+        direction: +1 forwards, -1 in reverse.
+
+    Returns:
+        The bearing, in (-pi/2, pi/2).
     """
-    margin = np.deg2rad(10.0)
-    ok_axis = margin < abs(alpha) < np.pi / 2 - margin or np.pi / 2 + margin < abs(alpha) < (
-        np.pi - margin)
-    if ok_axis and abs(psi) > 1e-3:
-        # psi_dot = v sin(alpha) / rho must have the sign of -psi
-        direction = 1 if np.sign(np.sin(alpha)) == -np.sign(psi) else -1
-        rho_end = float(rho * np.exp(psi / np.tan(alpha)))
-        if reach + 0.3 <= rho_end <= rho_max:
-            return BearingPlan(float(alpha), direction, rho_end, False)
-    bearing = -float(np.sign(psi) or 1.0) * np.pi / 4
-    return BearingPlan(bearing, 1, float(rho * np.exp(psi / np.tan(bearing))), True)
-
-
-def _inside(xy: np.ndarray, margin: float) -> bool:
-    room = margin <= xy[0] <= ROOM_X - margin and margin <= xy[1] <= ROOM_Y - margin
-    comp = (COMPARTMENT_X[0] + margin <= xy[0] <= COMPARTMENT_X[1] - margin
-            and COMPARTMENT_Y[0] + margin <= xy[1] <= COMPARTMENT_Y[1] - margin)
-    door = ROOM_X - margin <= xy[0] <= COMPARTMENT_X[0] + margin and (
-        DOOR_Y[0] + margin <= xy[1] <= DOOR_Y[1] - margin)
-    return room or comp or door
-
-
-def _free_along_normal(spec, margin: float = 0.25) -> float:
-    """The farthest distance (m) along an object's normal at which the robot still stands
-    ``margin`` clear of the walls."""
-    n = np.asarray(spec.normal)
-    best = spec.reach
-    for rho in np.arange(spec.reach, 4.0, 0.01):
-        if not _inside(np.asarray(spec.marker[:2]) + rho * n, margin):
-            break
-        best = float(rho)
-    return best
+    log = float(np.log(pre / rho))
+    if direction * log < -0.01:
+        return float(np.arctan(psi / log))
+    if abs(psi) * rho < 0.03:  # on the normal: the last centimetre straight at the object
+        return 0.0
+    return -float(np.sign(psi) or 1.0) * direction * (np.pi / 2 - 0.05)
 
 
 def _rotate_to_bearing(sim: RedRoom, spec, bearing: float, label: str, dog: _Watchdog,
                        rate: float, tol: float = 0.004) -> Generator[Command, None, None]:
     """Turn in place at the constant ``rate`` until the object is at ``bearing`` (the last step
-    shortened to land on it). The bearing moves monotonically from its current value to
-    ``bearing`` without passing behind the robot (no wrap at +-pi)."""
+    shortened to land on it), the shorter way round."""
     while True:
         _, _, alpha = _polar(sim, spec)
-        e = bearing - alpha  # turning by -e (right for e > 0) brings alpha to bearing
+        e = float(wrap(bearing - alpha))  # turning by -e (right for e > 0) brings alpha there
         if abs(e) < tol:
             return
         w = -float(np.sign(e)) * min(rate, abs(e) / DT)
@@ -353,74 +320,58 @@ def _rotate_to_bearing(sim: RedRoom, spec, bearing: float, label: str, dog: _Wat
         yield _torso(0.0, w, label)
 
 
-def landing_radius(pos: np.ndarray, heading: float, spec, direction: int) -> float | None:
-    """The signed radius (m) of the constant-curvature arc, driven in ``direction``, that
-    turns the robot to face ``spec``'s object along its normal and ends on the normal; None if
-    no such arc turns the right way.
+def _align(sim: RedRoom, spec, label: str, dog: _Watchdog) -> Generator[Command, None, None]:
+    """The align phase: a quick turn in place onto the spiral's bearing, then change the
+    object's distance at the constant rate :data:`R_ALIGN` (forwards toward it from beyond the
+    pre-approach distance, in reverse from nearer) on the logarithmic spiral that meets its
+    normal at that distance (:func:`spiral_bearing`, re-planned every step).
 
-    A unicycle moving at speed ``v`` with turn rate ``w`` follows a circle of signed radius
-    ``r = v / w``; after a heading change ``D`` it has moved by
-    ``r (sin(h + D) - sin h, cos h - cos(h + D))``, and the end lies on the normal when the
-    cross product of that end's offset from the marker with the normal vanishes: a linear
-    equation in ``r``.
+    The opening turn runs at :data:`W_ALIGN` (6 rad/s), so that even the turn from an object
+    abeam (after the handle, the entrance is 93 degrees to the left) lasts at most three steps:
+    a turn in place is a second motion in the object's (distance, angle) coordinates (the
+    distance idle, the angle a much more precise clock than the distance), and CST cuts it off
+    as a segment of its own once it lasts 5-8 steps (docs/red_room.md). From the turn's end
+    the distance follows the schedule ``rho0 -+ R_ALIGN t``: each step the speed is the one
+    that ends the step on it, ``(rho - rho_next) / (cos(alpha) dt)`` for the bearing ``alpha``
+    in mid-step (at most :data:`V_ALIGN_MAX`), so the phase's return is an affine function of
+    the distance, the same function from every start. The last step lands on the
+    pre-approach distance.
     """
-    marker = np.asarray(spec.marker[:2])
-    n = np.asarray(spec.normal)
-    turn = float(wrap(spec.facing - heading))
-    if abs(turn) < 1e-3:
-        return None
-    c = np.array([np.sin(heading + turn) - np.sin(heading),
-                  np.cos(heading) - np.cos(heading + turn)])
-    cross_c = float(c[0] * n[1] - c[1] * n[0])
-    if abs(cross_c) < 1e-9:
-        return None
-    rel = pos - marker
-    r = -float(rel[0] * n[1] - rel[1] * n[0]) / cross_c
-    # w = v / r must turn toward the facing heading
-    if np.sign(direction / r) != np.sign(turn):
-        return None
-    return r
-
-
-def _hold_bearing(sim: RedRoom, spec, plan: BearingPlan, label: str, dog: _Watchdog
-                  ) -> Generator[Command, None, None]:
-    """Drive at :data:`V_NAV` (forwards or in reverse) holding the object at the plan's
-    bearing, then turn quickly (:data:`W_TURN`) to face the object while still moving, the
-    speed scaled so that the distance keeps changing at the hold's rate (``v cos(alpha)``
-    constant while ``|alpha| < 90`` degrees); the turn starts when its small arc would end on
-    the object's normal (:func:`landing_radius`), or on the normal. The last step of each part
-    is shortened to stop on its goal."""
-    v = plan.direction * V_NAV / 100
-    turning = False
-    target = plan.bearing
-    while True:
+    r = R_ALIGN / 100
+    vmax = V_ALIGN_MAX / 100
+    rho0, psi, alpha = _polar(sim, spec)
+    direction = 1 if rho0 > spec.pre else -1
+    w_prev = 0.0
+    for _ in range(12):  # the opening turn in place (deadbeat: the last step lands on it)
+        target = spiral_bearing(rho0, psi, spec.pre, direction)
+        e = float(wrap(alpha - target))
+        if abs(e) < TURN_OPEN_DONE:
+            break
+        w = float(np.clip(e / DT, -W_ALIGN, W_ALIGN))
+        if abs(w) > abs(w_prev):  # speeding up is limited (wheel slip), slowing down is not
+            w = float(np.clip(w, w_prev - W_ALIGN_STEP, w_prev + W_ALIGN_STEP))
+        w_prev = w
+        dog.check(0.0)
+        yield _torso(0.0, w, label)
+        rho0, psi, alpha = _polar(sim, spec)
+    for k in range(1, 4000):
         rho, psi, alpha = _polar(sim, spec)
-        pos, th = _pose_m(sim)
-        if abs(np.log(spec.pre / rho)) > 0.03:  # steer the bearing to meet the normal at pre
-            base = float(np.arctan(psi / np.log(spec.pre / rho)))
-            target = min((base, base + np.pi, base - np.pi), key=lambda b: abs(b - plan.bearing))
-        if not turning:
-            r = landing_radius(pos, th, spec, plan.direction)
-            rate = v * np.sin(alpha) / rho  # d psi / dt
-            on_normal = abs(psi) < 0.001 or psi * rate > 0 or rho < spec.reach + 0.05
-            turning = on_normal or (r is not None and abs(r) <= abs(v) / W_TURN)
-            if not turning:
-                scale = min(1.0, abs(psi) / (abs(rate) * DT))
-                w = v * np.sin(target) / rho + 2.0 * float(wrap(alpha - target))
-                dog.check(abs(v) * 100 * scale)
-                yield _torso(v * 100 * scale,
-                             float(np.clip(w, -W_MAX_TRACK, W_MAX_TRACK)) * scale, label)
-                continue
-        turn = float(wrap(spec.facing - th))
-        if abs(turn) < TURN_DONE:
+        to_go = direction * (rho - spec.pre)
+        if to_go <= 0.002 and abs(psi) * rho < 0.03:
             return
-        va = v
-        if abs(target) < np.pi / 2 and abs(alpha) < np.pi / 2:
-            va = v * np.cos(target) / np.cos(alpha)
-        wa = float(np.sign(turn)) * W_TURN * abs(va) / abs(v)
-        scale = min(1.0, abs(turn) / (abs(wa) * DT))
-        dog.check(abs(va) * 100 * scale)
-        yield _torso(va * 100 * scale, wa * scale, label)
+        target = spiral_bearing(rho, psi, spec.pre, direction)
+        e = float(wrap(alpha - target))
+        w = float(np.clip(e / DT, -W_ALIGN, W_ALIGN))  # deadbeat: lands on the target
+        # the distance this step should end at, on the schedule rho0 - direction * r * t, and
+        # the speed that gets it there given the bearing in mid-step
+        goal = max(rho0 - direction * r * DT * k, spec.pre) if direction > 0 else min(
+            rho0 + r * DT * k, spec.pre)
+        c = float(np.cos(alpha - 0.5 * DT * w))
+        v = 0.0 if abs(c) < 0.15 else float(np.clip((rho - goal) / (c * DT), -vmax, vmax))
+        w = float(np.clip(w + v * np.sin(alpha) / rho, -W_ALIGN, W_ALIGN))
+        dog.check(abs(v) * 100 if abs(v) > 0.01 else 0.0)
+        yield _torso(v * 100, w, label)
+    raise _Fail("timeout")
 
 
 def navigate(sim: RedRoom, obj: str) -> Gen:
@@ -436,10 +387,7 @@ def navigate(sim: RedRoom, obj: str) -> Gen:
         for pt in _waypoints(pos, spec.pre_xy)[:-1]:  # crossing the east wall: the doorway
             yield from _go_to(sim, pt, align, dog, final=False)
         if not _aligned(sim, obj):
-            plan = hold_bearing_plan(*_polar(sim, spec), spec.reach, _free_along_normal(spec))
-            if plan.rotate:
-                yield from _rotate_to_bearing(sim, spec, plan.bearing, align, dog, W_NAV)
-            yield from _hold_bearing(sim, spec, plan, align, dog)
+            yield from _align(sim, spec, align, dog)
     label = f"navigate_{obj}:{'through' if obj == 'entrance' else 'approach'}"
     speed = APPROACH_SPEED[obj]
     dog = _Watchdog(sim, 90.0)

@@ -4,18 +4,21 @@ The room is 355 cm x 245 cm. Room frame: origin at the inner south-west corner, 
 355 cm side, y along the 245 cm side, z up; the floor is z = 0. Internally pybullet works in
 metres; everything this package logs is in centimetres (distances) and radians (angles).
 
-Layout: the start pose is left of the room's centre; the *button*, the *handle* and the *door*
-are on the east wall, 70 cm apart (at y = 205, 135 and 65 cm); behind the door is a
-compartment (120 cm deep) whose far wall carries the *switch*. The placement (all three on one
-wall, each object ahead of the robot when it finishes at the previous one) lets every align
-phase be one motion, backing away from the wall (see :mod:`.controllers`); Figure 14 of the
-paper has the button and handle on other walls. The mechanisms are real joints
-of one fixed-base multibody whose base is the (compound) set of walls:
+Layout (Figure 14 of the paper: button, handle and the door to the switch compartment on three
+different walls, the start away from the walls): the *button* is on the north wall (x = 200 cm),
+the *handle* on the south wall (x = 60 cm), the *door* in the east wall (y = 30-100 cm); behind
+the door is a compartment (120 cm deep) whose far wall carries the *switch*. The nominal start
+is near the south wall (x = 180, y = 75 cm), facing north (the button ahead); the demonstrations
+start from poses spread +-40 cm in x and y and +-45 degrees in heading around it
+(:func:`~cst_bayes.domains.red_room.sim.perturbed_start`). After each object the next one is
+behind the robot: each align phase starts with a quick turn and drives toward the next object's
+normal (see :mod:`.controllers`). The mechanisms are real joints of one fixed-base multibody whose
+base is the (compound) set of walls:
 
-* button: a plate on a prismatic joint pushed into the wall (2 cm travel) against a spring
-  (a force-limited position motor); it counts as pressed past 1.2 cm.
-* handle: a bar sticking 15 cm out of the wall on a vertical prismatic joint (10 cm travel) that
-  springs back up; it counts as pulled past 5 cm.
+* button: a plate on a prismatic joint pushed into the (north) wall (2 cm travel) against a
+  spring (a force-limited position motor); it counts as pressed past 1.2 cm.
+* handle: a bar sticking 15 cm out of the (south) wall on a vertical prismatic joint (10 cm
+  travel) that springs back up; it counts as pulled past 5 cm.
 * door: a panel filling the 70 cm doorway on a vertical prismatic joint, held shut by a motor.
   :class:`RoomLogic` drives it open (lifts it 95 cm) only when the handle is pulled *after* the
   button has been pressed (the button press is latched, the handle is edge-triggered).
@@ -56,9 +59,9 @@ COMPARTMENT_X = (ROOM_X + WALL_T, 4.80)
 """The compartment's inner extent along x (m)."""
 COMPARTMENT_Y = (0.05, 1.25)
 """The compartment's inner extent along y (m)."""
-START_POSE = (2.00, 1.40, -0.646)
-"""Nominal start pose (x m, y m, heading rad): left of the room's centre, facing south-east
-(the button about 60 degrees to its left)."""
+START_POSE = (1.30, 0.75, float(np.pi / 2))
+"""Nominal start pose (x m, y m, heading rad): near the south wall, facing north (the button,
+on the north wall, nearly ahead)."""
 ROOM_GROUP = 1
 """Collision group of the room and floor (rays use it as their mask)."""
 
@@ -121,15 +124,19 @@ class ObjectSpec:
 
 
 BUTTON_LINK, HANDLE_LINK, DOOR_LINK, SWITCH_LINK = 0, 1, 2, 3
+BUTTON_X = 2.00
+"""The button's position along the north wall (m)."""
+HANDLE_X = 0.60
+"""The handle's position along the south wall (m)."""
 _DOOR_MID = 0.5 * (DOOR_Y[0] + DOOR_Y[1])
 
 OBJECT_SPECS: dict[str, ObjectSpec] = {
-    "button": ObjectSpec("button", (ROOM_X - 0.02, 2.05, 0.62), (-1.0, 0.0), 0.48, 2.09,
+    "button": ObjectSpec("button", (BUTTON_X, ROOM_Y - 0.02, 0.62), (0.0, -1.0), 0.48, 1.00,
                          BUTTON_LINK),
-    "handle": ObjectSpec("handle", (ROOM_X - 0.075, 1.35, 0.535), (-1.0, 0.0), 0.425, 1.525,
+    "handle": ObjectSpec("handle", (HANDLE_X, 0.075, 0.535), (0.0, 1.0), 0.425, 1.20,
                          HANDLE_LINK),
     "entrance": ObjectSpec("entrance", (ROOM_X + WALL_T + 0.35, _DOOR_MID, 0.45), (-1.0, 0.0),
-                           0.13, 2.665, DOOR_LINK),
+                           0.13, 2.80, DOOR_LINK),
     "switch": ObjectSpec("switch", (COMPARTMENT_X[1] - 0.02, _DOOR_MID, 0.62), (-1.0, 0.0),
                          0.48, 0.98, SWITCH_LINK),
 }
@@ -202,9 +209,9 @@ def build_room(bc: Client) -> int:
     door_half = (WALL_T / 2 - 0.005, (DOOR_Y[1] - DOOR_Y[0]) / 2 - 0.01, 0.44)
     links = [
         # (half extents, centre, joint axis, mass, colour)
-        ((0.01, 0.05, 0.05), (b.marker[0] + 0.01, b.marker[1], b.marker[2]), (1, 0, 0), 0.2,
+        ((0.05, 0.01, 0.05), (b.marker[0], b.marker[1] + 0.01, b.marker[2]), (0, 1, 0), 0.2,
          (1.0, 0.85, 0.1, 1)),
-        ((0.075, 0.08, 0.015), h.marker, (0, 0, -1), 0.2, (0.1, 0.6, 0.1, 1)),
+        ((0.08, 0.075, 0.015), h.marker, (0, 0, -1), 0.2, (0.1, 0.6, 0.1, 1)),
         (door_half, (ROOM_X + WALL_T / 2, _DOOR_MID, door_half[2] + 0.02), (0, 0, 1), 2.0,
          (0.45, 0.3, 0.15, 1)),
         ((0.01, 0.05, 0.05), (s.marker[0] + 0.01, s.marker[1], s.marker[2]), (1, 0, 0), 0.2,

@@ -40,9 +40,8 @@ HAND_MAX = 6.0
 """Largest hand speed per axis (cm/s) accepted by :meth:`RedRoom.step`."""
 ARM_GOAL_SPEED = 0.10
 """Speed (m/s) at which a background arm goal (retraction during navigation) is tracked."""
-DEFAULT_START_NOISE = (15.0, 0.0)
-"""Default start-pose perturbation ``(cm, rad)``: up to +-15 cm along the heading, the heading
-itself unchanged (see :func:`perturbed_start`)."""
+DEFAULT_START_NOISE = (40.0, float(np.pi / 4))
+"""Default start-pose perturbation: uniform +-40 cm in x and in y, +-45 degrees in heading."""
 
 FEATURE_COLUMNS: list[str] = [c for o in OBJECTS for c in (*feature_columns(o), f"{o}_visible")]
 """Sensed feature columns, per object: torso dist/angle, hand dx/dy/dz, visible."""
@@ -81,14 +80,13 @@ class TaskState:
 def perturbed_start(rng: np.random.Generator,
                     noise: tuple[float, float] | None = DEFAULT_START_NOISE
                     ) -> tuple[float, float, float]:
-    """A start pose (x cm, y cm, heading rad) perturbed uniformly around :data:`START_POSE`.
+    """A start pose (x cm, y cm, heading rad) drawn uniformly around :data:`START_POSE`.
 
-    The heading is perturbed by up to ``noise[1]`` and the position moved by up to ``noise[0]``
-    along the perturbed heading. The first align phase holds the button's initial bearing along
-    a logarithmic spiral about it; a start moved along that spiral keeps where the phase meets
-    the button's normal, so the skill's goal in the button's (distance, angle) coordinates is
-    the same function of the bearing in every demonstration (a sideways offset would move it,
-    and the demonstrations' align skills would not share one value function).
+    x and y are each moved by up to ``noise[0]`` (independently), the heading by up to
+    ``noise[1]``. The first align phase changes the button's distance at a constant rate from
+    wherever it starts (:mod:`~cst_bayes.domains.red_room.controllers`), so its return is the
+    same function of that distance from every start, and the demonstrations' align skills
+    share one value function however far apart they start.
 
     Args:
         rng: the random generator.
@@ -98,13 +96,8 @@ def perturbed_start(rng: np.random.Generator,
     if noise is None:
         return x, y, th
     dp, dth = noise
-    th = th + rng.uniform(-dth, dth)
-    s = rng.uniform(-dp, dp)  # along the heading, keeping the button's bearing
-    nx, ny = x + s * np.cos(th), y + s * np.sin(th)
-    bx, by = OBJECT_SPECS["button"].marker[:2]
-    bearing = np.arctan2(by * 100 - y, bx * 100 - x) - th
-    th = float(np.arctan2(by * 100 - ny, bx * 100 - nx) - bearing)
-    return (float(nx), float(ny), th)
+    dx, dy, dh = rng.uniform(-1.0, 1.0, size=3)
+    return (float(x + dp * dx), float(y + dp * dy), float(th + dth * dh))
 
 
 class RedRoom:
