@@ -3,16 +3,17 @@
 Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in two phases,
 "aligning the robot with the normal of the target object, then moving toward that feature":
 
-1. ``align``: close (or, from nearer, open) the distance to the object at the constant rate
-   :data:`R_ALIGN` (3 cm/s) along the logarithmic spiral about the object that meets its normal
-   at the pre-approach distance (:func:`spiral_bearing`, re-planned every step; the head
-   fixates the object, the base holds it at the spiral's bearing). Each step the speed is the
-   one that keeps the distance on its schedule for the current bearing, so the robot turns
-   toward the object while it moves (at most :data:`W_ALIGN`, 3 rad/s; after a hand skill the
-   next object is behind the robot: it reverses while turning) and the distance changes at the
-   same rate throughout. Skipped when the robot already stands on the normal (e.g. the switch
-   right after driving through the entrance). Crossing the east wall (exploration only), the
-   robot first drives to the doorway's axis.
+1. ``align``: turn in place onto the bearing of the logarithmic spiral about the object that
+   meets its normal at the pre-approach distance (:func:`spiral_bearing`), quickly
+   (:data:`W_ALIGN`, 6 rad/s, the first step at most 3 rad/s: :data:`W_ALIGN_STEP`), so that
+   even the turn from an object abeam or behind (after each hand skill the next object is on
+   another wall) lasts three or four steps; then close (or, from nearer, open) the distance to
+   the object at the constant rate :data:`R_ALIGN` (3 cm/s) along that spiral, re-planned every
+   step (the head fixates the object, the base holds it at the spiral's bearing). Each step the
+   speed is the one that keeps the distance on its schedule for the current bearing.
+   Skipped when the robot already stands on the normal (e.g. the switch right after driving
+   through the entrance). Crossing the east wall (exploration only), the robot first drives to
+   the doorway's axis.
 2. ``approach`` (``through`` for the entrance): drive straight at the object at constant speed
    (:data:`APPROACH_SPEED`), steering at it, to arm's reach (for the entrance: until the robot
    stands inside the compartment); if the align phase was skipped and the robot does not face
@@ -21,9 +22,10 @@ Navigation (``navigate_{o}`` for o in button, handle, entrance, switch) runs in 
 
 So in the object's (distance, angle) coordinates each phase is one motion whose return (time
 to go) is an affine function of the distance alone (the same function from every start pose),
-and the phases meet where the distance's rate jumps from 3 to 7 cm/s (to 2.5 cm/s from the
-entrance to the switch): the shape CST's value regression fits with one segment per phase, with
-a sharp changepoint between them (docs/red_room.md).
+after the align's opening turn, which is too short to be worth a segment of its own (a turn of
+5-8 steps at 3 rad/s was), and the phases meet where the distance's rate jumps from 3 to 7 cm/s
+(to 2.5 cm/s from the entrance to the switch): the shape CST's value regression fits with one
+segment per phase, with a sharp changepoint between them (docs/red_room.md).
 
 While a navigation controller runs, the head fixates its target (``sim.gaze``); while a hand
 controller runs, the head fixates the object the robot is at.
@@ -90,7 +92,7 @@ runs at this rate (see :func:`_align`)."""
 W_ALIGN_STEP = 3.0
 """Largest increase of the turn rate from one step to the next in the opening turn (rad/s):
 starting a turn in place at 6 rad/s at once lets the base slip by about 1 cm, 3 then 6 rad/s
-by 0.5 cm (``scratch``-free measurement in docs/red_room.md)."""
+by 0.5 cm (measured from rest; 3 rad/s throughout: 0.2 cm)."""
 TURN_OPEN_DONE = 0.05
 """Bearing error (rad) at which the align's opening turn in place ends (the spiral's bearing
 feedback steers out the rest while driving)."""

@@ -8,11 +8,14 @@ Layout (Figure 14 of the paper: button, handle and the door to the switch compar
 different walls, the start away from the walls): the *button* is on the north wall (x = 200 cm),
 the *handle* on the south wall (x = 60 cm), the *door* in the east wall (y = 30-100 cm); behind
 the door is a compartment (120 cm deep) whose far wall carries the *switch*. The nominal start
-is near the south wall (x = 180, y = 75 cm), facing north (the button ahead); the demonstrations
-start from poses spread +-40 cm in x and y and +-45 degrees in heading around it
-(:func:`~cst_bayes.domains.red_room.sim.perturbed_start`). After each object the next one is
-behind the robot: each align phase starts with a quick turn and drives toward the next object's
-normal (see :mod:`.controllers`). The mechanisms are real joints of one fixed-base multibody whose
+is near the south wall (x = 130, y = 75 cm), facing north; the demonstrations start from poses
+spread +-40 cm in x and y and +-45 degrees in heading around it
+(:func:`~cst_bayes.domains.red_room.sim.perturbed_start`), all at least 30 cm off the button's
+normal (x = 200 cm): a start on the normal would skip the first align phase (skill A). After
+each object the next one is abeam or behind the robot (the handle 140 degrees to the left of
+the button's reach pose, the entrance 93 degrees to the left of the handle's): each align phase
+starts with a quick turn in place and then drives toward the next object's normal (see
+:mod:`.controllers`). The mechanisms are real joints of one fixed-base multibody whose
 base is the (compound) set of walls:
 
 * button: a plate on a prismatic joint pushed into the (north) wall (2 cm travel) against a
@@ -61,7 +64,9 @@ COMPARTMENT_Y = (0.05, 1.25)
 """The compartment's inner extent along y (m)."""
 START_POSE = (1.30, 0.75, float(np.pi / 2))
 """Nominal start pose (x m, y m, heading rad): near the south wall, facing north (the button,
-on the north wall, nearly ahead)."""
+on the north wall at x = 2.00 m, ahead and to the right). With the start varied by +-40 cm in x
+(:data:`~cst_bayes.domains.red_room.sim.DEFAULT_START_NOISE`) the robot never starts within
+30 cm of the button's normal, where the first align phase would be skipped."""
 ROOM_GROUP = 1
 """Collision group of the room and floor (rays use it as their mask)."""
 
