@@ -14,12 +14,16 @@ Usage::
 
     .venv/bin/python benchmarks/bench_red_room_table2.py --seeds 20 --demos 5 --jobs 2
 
-Prints a table per seed and the totals, and writes ``benchmarks/red_room_table2.md``.
+Prints a table per seed and the totals, and writes ``benchmarks/red_room_table2.md``. Each
+seed's row is also printed as it finishes and appended, as one JSON line, to ``--rows`` (if
+given), so that a long run can be split (``--first 5 --seeds 15`` runs seeds 5-19) and its
+parts put together (``--from-rows A.jsonl B.jsonl`` writes the report from saved rows).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 from pathlib import Path
@@ -86,27 +90,13 @@ def _job(args: tuple[int, int]) -> dict:
     return run_seed(*args)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the benchmark and write its report."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--demos", type=int, default=5)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", default=str(Path(__file__).with_name("red_room_table2.md")))
-    args = ap.parse_args(argv)
-    t0 = time.perf_counter()
-    tasks = [(s, args.demos) for s in range(args.seeds)]
-    if args.jobs > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(args.jobs) as pool:
-            rows = pool.map(_job, tasks, chunksize=1)
-    else:
-        rows = [_job(t) for t in tasks]
+def report(rows: list[dict], demos: int, note: str) -> str:
+    """The Markdown report: one line per seed, then the totals."""
+    rows = sorted(rows, key=lambda r: r["seed"])
     n_demo = sum(len(r["ok"]) for r in rows)
     n_ok = sum(sum(r["ok"]) for r in rows)
     lines = ["# Red Room: Table 2 across seeds", "",
-             f"{args.seeds} seeds x {args.demos} demonstrations of the optimal controller "
+             f"{len(rows)} seeds x {demos} demonstrations of the optimal controller "
              "sequence (demonstration i of seed s: seed 100 s + i; start poses as the recorder "
              "draws them, docs/red_room.md), segmented with the paper's Section 7 "
              "settings (online MAP detector) and merged under the paper's flat merge prior "
@@ -126,10 +116,55 @@ def main(argv: list[str] | None = None) -> int:
     paper = sum(r["paper"] for r in rows)
     ours = sum(r["ours"] for r in rows)
     lines += ["", f"**Demonstrations segmenting into exactly A-J: {n_ok}/{n_demo} "
-              f"({100 * n_ok / max(n_demo, 1):.0f}%).** Seeds merging all {args.demos} into one "
+              f"({100 * n_ok / max(n_demo, 1):.0f}%).** Seeds merging all {demos} into one "
               f"chain: paper's prior {paper}/{len(rows)}, ours {ours}/{len(rows)}.",
-              "", f"Wall time {time.perf_counter() - t0:.0f} s with {args.jobs} job(s)."]
-    text = "\n".join(lines) + "\n"
+              "", note]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and write its report."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20, help="how many seeds (default 20)")
+    ap.add_argument("--first", type=int, default=0, help="the first seed (default 0)")
+    ap.add_argument("--demos", type=int, default=5)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--rows", type=Path, default=None,
+                    help="append each seed's row to this JSON-lines file")
+    ap.add_argument("--from-rows", type=Path, nargs="+", default=None,
+                    help="write the report from saved rows instead of running")
+    ap.add_argument("--out", default=str(Path(__file__).with_name("red_room_table2.md")))
+    args = ap.parse_args(argv)
+    if args.from_rows:
+        rows = [json.loads(line) for f in args.from_rows
+                for line in f.read_text().splitlines() if line.strip()]
+        text = report(rows, args.demos, "Put together from saved rows ("
+                      + ", ".join(f.name for f in args.from_rows) + ").")
+        print(text)
+        Path(args.out).write_text(text)
+        return 0
+    t0 = time.perf_counter()
+    tasks = [(s, args.demos) for s in range(args.first, args.first + args.seeds)]
+    rows = []
+
+    def keep(row: dict) -> None:
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+        if args.rows is not None:
+            with args.rows.open("a") as fh:
+                fh.write(json.dumps(row) + "\n")
+
+    if args.jobs > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(args.jobs) as pool:
+            for row in pool.imap_unordered(_job, tasks, chunksize=1):
+                keep(row)
+    else:
+        for t in tasks:
+            keep(_job(t))
+    text = report(rows, args.demos,
+                  f"Wall time {time.perf_counter() - t0:.0f} s with {args.jobs} job(s).")
     print(text)
     Path(args.out).write_text(text)
     return 0

@@ -329,7 +329,7 @@ def _align(sim: RedRoom, spec, label: str, dog: _Watchdog) -> Generator[Command,
     normal at that distance (:func:`spiral_bearing`, re-planned every step).
 
     The opening turn runs at :data:`W_ALIGN` (6 rad/s), so that even the turn from an object
-    abeam (after the handle, the entrance is 93 degrees to the left) lasts at most three steps:
+    abeam (after the handle, the entrance is 94 degrees to the left) lasts three or four steps:
     a turn in place is a second motion in the object's (distance, angle) coordinates (the
     distance idle, the angle a much more precise clock than the distance), and CST cuts it off
     as a segment of its own once it lasts 5-8 steps (docs/red_room.md). From the turn's end

@@ -12,8 +12,8 @@ is near the south wall (x = 130, y = 75 cm), facing north; the demonstrations st
 spread +-40 cm in x and y and +-45 degrees in heading around it
 (:func:`~cst_bayes.domains.red_room.sim.perturbed_start`), all at least 30 cm off the button's
 normal (x = 200 cm): a start on the normal would skip the first align phase (skill A). After
-each object the next one is abeam or behind the robot (the handle 140 degrees to the left of
-the button's reach pose, the entrance 93 degrees to the left of the handle's): each align phase
+each object the next one is abeam or behind the robot (the handle 145 degrees to the left of
+the button's reach pose, the entrance 94 degrees to the left of the handle's): each align phase
 starts with a quick turn in place and then drives toward the next object's normal (see
 :mod:`.controllers`). The mechanisms are real joints of one fixed-base multibody whose
 base is the (compound) set of walls:
