@@ -122,7 +122,8 @@ def test_until_phase_runs_only_that_phase() -> None:
 def test_align_keeps_a_constant_radial_rate_and_approach_is_straight() -> None:
     """Each navigation phase is one motion: the align phase changes the object's distance at
     a constant rate (turning toward it first, and steering onto the spiral that meets its
-    normal); the approach drives straight at constant speed."""
+    normal); the approach turns to face the object in at most two steps, then drives straight
+    at constant speed."""
     from cst_bayes.domains.red_room import record_demonstration
     from cst_bayes.domains.red_room.controllers import R_ALIGN
 
@@ -135,8 +136,12 @@ def test_align_keeps_a_constant_radial_rate_and_approach_is_straight() -> None:
         assert np.allclose(radial[8:-1], R_ALIGN / 8, atol=0.05), obj
         phase = "through" if obj == "entrance" else "approach"
         appr = frame[frame["controller"] == f"navigate_{obj}:{phase}"]
-        assert (appr["act_v"] > 0).all() and appr["act_w"].abs().max() < 0.3, obj
-        moving = appr
+        # the spiral meets the normal at its own bearing, so the approach may open with one or
+        # two steps of quick turn in place to face the object; then it drives straight
+        turning = appr["act_v"] == 0.0
+        assert turning.sum() <= 2 and not turning.iloc[2:].any(), obj
+        moving = appr[~turning]
+        assert moving["act_w"].abs().max() < 0.3, obj
         speed = -np.diff(moving[f"torso_{obj}_dist"].to_numpy())
         # constant speed once the wheels have spun up (5 steps), up to the shortened last step
         assert np.allclose(speed[5:-1], speed[5:-1].mean(), atol=0.02), obj

@@ -64,7 +64,7 @@ def test_demonstration_follows_the_10_skills(demo: pd.DataFrame) -> None:
     assert (demo[["act_v", "act_w"]][hand] == 0.0).all().all()
     # distinct motions: aligns close the object's distance at a constant rate (3 cm/s: 0.375 cm
     # a step, up to the sensing noise), turning to it first; approaches drive straight at it
-    # twice as fast
+    # more than twice as fast
     for obj in ("button", "handle", "entrance"):
         phase = "through" if obj == "entrance" else "approach"
         app = demo[demo["controller"] == f"navigate_{obj}:{phase}"]
@@ -72,9 +72,10 @@ def test_demonstration_follows_the_10_skills(demo: pd.DataFrame) -> None:
         dist = ali[f"torso_{obj}_dist"].to_numpy()
         rate = (dist[0] - dist[-1]) / (len(dist) - 1)
         assert abs(rate - 0.375) < 0.03, (obj, rate)
-        assert (app["act_v"] > 0).all()
+        # at most two steps of quick turn in place to face the object, then straight at it
+        assert (app["act_v"].iloc[2:] > 0).all()
         assert app[f"torso_{obj}_angle"].iloc[2:].abs().max() < 0.2
-        assert app["act_w"].abs().max() < 0.3
+        assert app["act_w"].iloc[2:].abs().max() < 0.3
     for label in LABELS:  # every phase lasts a while (at least 1 s)
         assert (demo["controller"] == label).sum() >= 8, label
 

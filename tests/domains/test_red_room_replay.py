@@ -58,7 +58,7 @@ def test_displacements_into_or_through_a_wall_are_invalid() -> None:
 
 
 def test_place_redraws_until_valid() -> None:
-    """Next to the east wall (the handle's reach pose) many draws touch it; place returns a
+    """Next to the east wall (52 cm from it, facing it) many draws touch it; place returns a
     valid one, within the half-widths, and leaves the robot there."""
     with RedRoom(seed=0, start_pose_noise=None) as sim:
         sim.set_pose(355.0 - 42.5 - 10.0, 135.0, 0.0)

@@ -93,6 +93,11 @@ W_ALIGN_STEP = 3.0
 """Largest increase of the turn rate from one step to the next in the opening turn (rad/s):
 starting a turn in place at 6 rad/s at once lets the base slip by about 1 cm, 3 then 6 rad/s
 by 0.5 cm (measured from rest; 3 rad/s throughout: 0.2 cm)."""
+CIRCLE_COS = 0.15
+"""Below this cosine of the spiral's bearing (beyond about 81 degrees from the heading) the
+align phase drives along the spiral at full speed instead of keeping the distance's rate (which
+would take a speed above :data:`V_ALIGN_MAX`); without it a robot that starts nearly at the
+pre-approach distance but far round the object stood still until the phase timed out."""
 TURN_OPEN_DONE = 0.05
 """Bearing error (rad) at which the align's opening turn in place ends (the spiral's bearing
 feedback steers out the rest while driving)."""
@@ -369,7 +374,14 @@ def _align(sim: RedRoom, spec, label: str, dog: _Watchdog) -> Generator[Command,
         goal = max(rho0 - direction * r * DT * k, spec.pre) if direction > 0 else min(
             rho0 + r * DT * k, spec.pre)
         c = float(np.cos(alpha - 0.5 * DT * w))
-        v = 0.0 if abs(c) < 0.15 else float(np.clip((rho - goal) / (c * DT), -vmax, vmax))
+        if np.cos(target) < CIRCLE_COS:
+            # the spiral is nearly a circle about the object (a long way round it at nearly
+            # the pre-approach distance; never in the demonstrations): no speed keeps the
+            # distance's rate, so drive along it at full speed (unless the object has swung
+            # behind: then turn first)
+            v = direction * vmax if c > 0.02 else 0.0
+        else:
+            v = 0.0 if abs(c) < 0.15 else float(np.clip((rho - goal) / (c * DT), -vmax, vmax))
         w = float(np.clip(w + v * np.sin(alpha) / rho, -W_ALIGN, W_ALIGN))
         dog.check(abs(v) * 100 if abs(v) > 0.01 else 0.0)
         yield _torso(v * 100, w, label)
