@@ -18,7 +18,6 @@ import pandas as pd
 
 from cst_bayes.domains.corridor.sensing import FEATURE_COLUMNS, CorridorSensor
 from cst_bayes.domains.corridor.world import START_POSE, CorridorLogic, build_world
-from cst_bayes.domains.red_room.robot import Robot
 from cst_bayes.domains.red_room.sensing import wrap
 from cst_bayes.domains.red_room.sim import RedRoom
 
@@ -96,29 +95,22 @@ class Corridor(RedRoom):
         Returns:
             The first observation row.
         """
-        if seed is not None or not hasattr(self, "rng"):
-            self.seed = 0 if seed is None else int(seed)
-            self.rng = np.random.default_rng(self.seed)
-        bc = self.bc
-        bc.resetSimulation()
-        bc.setGravity(0, 0, -9.81)
-        bc.setTimeStep(1.0 / self.physics_hz)
-        bc.setPhysicsEngineParameter(enableConeFriction=0)
-        self.room = build_world(bc)
-        self.logic = CorridorLogic(bc, self.room)
-        if pose is None:
-            pose = (START_POSE[0] * 100, START_POSE[1] * 100, START_POSE[2])
-        self.start_pose = tuple(float(v) for v in pose)
-        self.robot = Robot(bc, (pose[0] / 100, pose[1] / 100, pose[2]))
-        for _ in range(self.substeps):
-            bc.stepSimulation()
-        self.sensor = CorridorSensor(bc, self.robot, self.room, self.rng, noise=self.noise,
-                                     dropouts=self.dropouts)
-        self.t = 0.0
-        self.steps = 0
-        self.log = []
         self.phase = ""
-        return self.observe()
+        return super().reset(seed, None, pose)
+
+    def _build_world(self, bc: Any) -> tuple[Any, Any]:
+        room = build_world(bc)
+        return room, CorridorLogic(bc, room)
+
+    def _start_pose(self, start_pose_noise: Any,
+                    pose: tuple[float, float, float] | None) -> tuple[float, float, float]:
+        if pose is None:
+            return (START_POSE[0] * 100, START_POSE[1] * 100, START_POSE[2])
+        return pose
+
+    def _make_sensor(self, bc: Any) -> Any:
+        return CorridorSensor(bc, self.robot, self.room, self.rng, noise=self.noise,
+                              dropouts=self.dropouts)
 
     # ------------------------------------------------------------------ state
     def task_state(self) -> CorridorState:  # type: ignore[override]

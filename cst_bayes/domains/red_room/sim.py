@@ -165,18 +165,32 @@ class RedRoom:
         bc.setGravity(0, 0, -9.81)
         bc.setTimeStep(1.0 / self.physics_hz)
         bc.setPhysicsEngineParameter(enableConeFriction=0)
-        self.room = build_room(bc)
-        self.logic = RoomLogic(bc, self.room)
-        start = pose if pose is not None else perturbed_start(self.rng, start_pose_noise)
+        self.room, self.logic = self._build_world(bc)
+        start = self._start_pose(start_pose_noise, pose)
         self.start_pose = tuple(float(v) for v in start)
         self.robot = Robot(bc, (start[0] / 100, start[1] / 100, start[2]))
         for _ in range(self.substeps):  # let the robot settle on its wheels
             bc.stepSimulation()
-        self.sensor = Sensor(bc, self.robot, self.room, self.rng, noise=self.noise)
+        self.sensor = self._make_sensor(bc)
         self.t = 0.0
         self.steps = 0
         self.log = []
         return self.observe()
+
+    # The three hooks a world built on this robot overrides (the corridor does).
+    def _build_world(self, bc: Any) -> tuple[Any, Any]:
+        """The world's bodies and its task logic, built into the fresh simulation ``bc``."""
+        room = build_room(bc)
+        return room, RoomLogic(bc, room)
+
+    def _start_pose(self, start_pose_noise: tuple[float, float] | None,
+                    pose: tuple[float, float, float] | None) -> tuple[float, float, float]:
+        """The start pose (x cm, y cm, heading rad): ``pose``, or a perturbed nominal start."""
+        return pose if pose is not None else perturbed_start(self.rng, start_pose_noise)
+
+    def _make_sensor(self, bc: Any) -> Any:
+        """The sensor of the robot in this world."""
+        return Sensor(bc, self.robot, self.room, self.rng, noise=self.noise)
 
     def close(self) -> None:
         """Disconnect the physics server."""
