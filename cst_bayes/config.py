@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -233,6 +234,28 @@ class CSTConfig:
         self.build_model()  # validates the model options now, not at first use
 
     # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any], *,
+                      merge: Mapping[str, Any] | None = None, **fields: Any) -> CSTConfig:
+        """Build from one flat ``[cst]``-like table, the way the domains write their settings.
+
+        Engine keys (``expected_length``, ``max_particles``, ``resample_to``, ``model``,
+        ``resampler``, ``seed``) become fields; every other key is a model option. ``merge`` is a
+        ``[merge]`` table (see :meth:`MergeConfig.from_dict`); ``fields`` are the other fields
+        (``abstractions``, ``reward_column``, ...) and win over ``settings``.
+
+        >>> c = CSTConfig.from_settings(
+        ...     {"expected_length": 40.0, "sigma2_v": 4.0, "beta_v": 1e-5},
+        ...     abstractions=({"name": "x", "columns": ["x"]},))
+        >>> c.expected_length, c.model_options
+        (40.0, {'sigma2_v': 4.0, 'beta_v': 1e-05})
+        """
+        options = dict(settings)
+        engine = {k: options.pop(k) for k in _ENGINE_KEYS if k in options}
+        if merge is not None:
+            fields["merge"] = MergeConfig.from_dict(dict(merge))
+        return cls(**{**engine, **fields}, model_options=options)
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CSTConfig:
         """Build from the parsed TOML structure (tables ``cst``, ``columns``, ``abstraction``,

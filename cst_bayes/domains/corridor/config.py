@@ -32,7 +32,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from cst_bayes.config import CSTConfig, MergeConfig
+from cst_bayes.config import CSTConfig
 from cst_bayes.domains.corridor.sim import ACTION_COLUMNS
 from cst_bayes.domains.corridor.world import COLOURS, WORLD_BOUNDS_CM
 
@@ -94,11 +94,8 @@ def corridor_config(seed: int = 0, merge: Mapping[str, Any] | None = None,
         merge: overrides of :data:`MERGE`.
         **settings: overrides of :data:`SEGMENTATION` (``expected_length``, ``sigma2_v``, ...).
     """
-    seg = {**SEGMENTATION, **settings}
-    engine = {k: seg.pop(k) for k in ("expected_length", "max_particles", "resample_to")
-              if k in seg}
-    return CSTConfig(
-        **engine, model_options=seg, seed=seed, reward_column="reward",
+    return CSTConfig.from_settings(
+        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
+        reward_column="reward",
         motor_column="motor_mode", action_columns=tuple(ACTION_COLUMNS),
-        abstractions=tuple(abstraction_tables(1)),
-        merge=MergeConfig.from_dict({**MERGE, **(merge or {})}))
+        abstractions=tuple(abstraction_tables(1)))

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from cst_bayes.config import CSTConfig, MergeConfig
+from cst_bayes.config import CSTConfig
 
 __all__ = ["SEGMENTATION", "MERGE", "MERGE_PRIOR", "PAPER_MERGE_PRIOR", "RANGES",
            "ALIGNMENT_VARIANCE", "pinball_config"]
@@ -78,11 +78,8 @@ def pinball_config(seed: int = 0, merge: dict[str, Any] | None = None,
         merge: overrides of :data:`MERGE`.
         **settings: overrides of :data:`SEGMENTATION`.
     """
-    seg = {**SEGMENTATION, **settings}
-    engine = {k: seg.pop(k) for k in ("expected_length", "max_particles", "resample_to")
-              if k in seg}
-    return CSTConfig(
-        **engine, model_options=seg, seed=seed, reward_column="reward",
+    return CSTConfig.from_settings(
+        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
+        reward_column="reward",
         abstractions=({"name": "ball", "columns": ["x", "y", "xdot", "ydot"],
-                       "basis": "fourier", "order": 1, "ranges": RANGES},),
-        merge=MergeConfig.from_dict({**MERGE, **(merge or {})}))
+                       "basis": "fourier", "order": 1, "ranges": RANGES},))

@@ -40,7 +40,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from cst_bayes.config import CSTConfig, MergeConfig
+from cst_bayes.config import CSTConfig
 from cst_bayes.domains.red_room.recorder import declared_ranges
 from cst_bayes.domains.red_room.room import OBJECTS, TOUCHABLE
 
@@ -121,10 +121,7 @@ def red_room_config(seed: int = 0, merge: Mapping[str, Any] | None = None,
         hand: per-object hand ranges (default :func:`hand_ranges`).
         **settings: overrides of :data:`SEGMENTATION` (``expected_length``, ``delta``, ...).
     """
-    seg = {**SEGMENTATION, **settings}
-    engine = {k: seg.pop(k) for k in ("expected_length", "max_particles", "resample_to")
-              if k in seg}
-    return CSTConfig(
-        **engine, model_options=seg, seed=seed, reward_column="reward",
-        motor_column="motor_mode", abstractions=tuple(abstraction_tables(1, torso, hand)),
-        merge=MergeConfig.from_dict({**MERGE, **(merge or {})}))
+    return CSTConfig.from_settings(
+        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
+        reward_column="reward",
+        motor_column="motor_mode", abstractions=tuple(abstraction_tables(1, torso, hand)))
