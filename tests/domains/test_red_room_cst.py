@@ -102,9 +102,15 @@ def test_spline_follows_a_demonstration_by_progress() -> None:
 @pytest.mark.slow
 def test_spline_policies_replay_every_skill_and_the_chain() -> None:
     """Splines through one demonstration's skills, replayed from 2 starts displaced as a person
-    would (+-20 cm, +-0.3 rad; +-5 cm for the hand): every approach but the switch's (which
-    starts only twice its reach from the switch and keeps half of a lateral offset), every hand
-    skill and the whole chain reach their goals (deterministic seeds)."""
+    would (+-20 cm, +-0.3 rad; +-5 cm for the hand): every hand skill, the handle's approach, the
+    drive through the entrance and the whole chain reach their goals (deterministic seeds).
+
+    The approaches to the switch (twice its reach out) and, on Figure 14's layout, to the button
+    (100 cm out, 209 cm before) start close to the object, so they keep about half of a lateral
+    offset: they must
+    reach the goal from at least one of the two starts (over 20 starts: 70% and 75%,
+    ``docs/red_room.md``). The aligns' abstraction does not see the offset at all (not checked).
+    """
     frame = record_demonstrations(n=1, seed=0)[0]
     skills = {}
     for start, end, name in true_spans(frame):
@@ -118,8 +124,11 @@ def test_spline_policies_replay_every_skill_and_the_chain() -> None:
     result = evaluate_replay(skills, trials=2, seed=0, kinds=("spline",))
     rates = result.per_skill["spline"]
     assert set(rates) == set(EXPECTED_SKILLS)
+    partial = {"torso_switch:approach", "torso_button:approach"}
     for name, rate in rates.items():
-        if not name.endswith(":align") and name != "torso_switch:approach":
+        if name in partial:
+            assert rate >= 0.5, (name, rate)
+        elif not name.endswith(":align"):
             assert rate == 1.0, (name, rate)
     assert result.chain["spline"] == 1.0
     assert len(result.trials) == 2 * (len(EXPECTED_SKILLS) + 1)
