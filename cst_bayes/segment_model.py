@@ -17,7 +17,7 @@ from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.precision import float64
 
-__all__ = ["SegmentModel", "load_model"]
+__all__ = ["SegmentModel", "load_model", "number_option"]
 
 
 class SegmentModel:
@@ -199,3 +199,28 @@ def load_model(name: str) -> type[SegmentModel]:
             fails to import, or one that is not a :class:`SegmentModel` subclass.
     """
     return plugins.load(plugins.MODELS, name, SegmentModel, PluginError)
+
+
+def number_option(model: str, key: str, value: Any, lo: float, hi: float = np.inf,
+                  lo_open: bool = True) -> float:
+    """A model option checked to be a finite real number in ``(lo, hi]`` (``[lo, hi]`` with
+    ``lo_open=False``), as ``float``; for plugins' ``__init__``.
+
+    Raises:
+        ConfigError: naming the model, the option, the bound and the value given.
+
+    >>> number_option("bayes_linear", "gamma", 0.9, 0.0, 1.0, lo_open=False)
+    0.9
+    >>> number_option("bayes_linear", "delta", -1, 0.0)
+    Traceback (most recent call last):
+    ...
+    cst_bayes.errors.ConfigError: model 'bayes_linear': delta must be a finite number > 0, got -1
+    """
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
+    if ok:
+        ok = (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        bound = f"> {lo:g}" if lo_open else f"in [{lo:g}, {hi:g}]"
+        raise ConfigError(f"model {model!r}: {key} must be a finite number {bound}, "
+                          f"got {value!r}")
+    return float(value)

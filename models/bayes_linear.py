@@ -41,7 +41,7 @@ import numpy as np
 
 from cst_bayes.errors import ConfigError
 from cst_bayes.priors import noise_prior
-from cst_bayes.segment_model import SegmentModel
+from cst_bayes.segment_model import SegmentModel, number_option
 
 __all__ = ["BayesLinear", "BayesLinearStats", "WeightPosterior"]
 
@@ -82,15 +82,6 @@ class WeightPosterior(NamedTuple):
     scale: jnp.ndarray
 
 
-def _check(name: str, value: Any, lo: float, hi: float = np.inf, lo_open: bool = True) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-    if ok:
-        ok = (value > lo if lo_open else value >= lo) and value <= hi
-    if not ok:
-        bound = f"> {lo}" if lo_open else f"in [{lo}, {hi}]"
-        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
-    return float(value)
-
 
 class BayesLinear(SegmentModel):
     """Bayesian linear regression segment model (the paper's Eq. 12).
@@ -109,10 +100,10 @@ class BayesLinear(SegmentModel):
     """
 
     def __init__(self, delta: float = 1e-4, u: float = 1.0, v: float = 1.0, gamma: float = 1.0):
-        self.delta = _check("delta", delta, 0.0)
-        self.u = _check("u", u, 0.0)
-        self.v = _check("v", v, 0.0)
-        self.gamma = _check("gamma", gamma, 0.0, 1.0, lo_open=False)
+        self.delta = number_option("bayes_linear", "delta", delta, 0.0)
+        self.u = number_option("bayes_linear", "u", u, 0.0)
+        self.v = number_option("bayes_linear", "v", v, 0.0)
+        self.gamma = number_option("bayes_linear", "gamma", gamma, 0.0, 1.0, lo_open=False)
 
     OPTIONS = ("delta", "gamma", "u", "v", "sigma2_v", "beta_v")
 

@@ -46,7 +46,7 @@ import numpy as np
 
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.precision import float64
-from cst_bayes.segment_model import SegmentModel
+from cst_bayes.segment_model import SegmentModel, number_option
 
 __all__ = ["MNIW", "MNIWStats", "MNIWPosterior"]
 
@@ -84,15 +84,6 @@ class MNIWPosterior(NamedTuple):
     scale: jnp.ndarray
     df: jnp.ndarray
 
-
-def _number(key: str, value: Any, lo: float, hi: float = np.inf, lo_open: bool = True) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-    if ok:
-        ok = (value > lo if lo_open else value >= lo) and value <= hi
-    if not ok:
-        bound = f"> {lo:g}" if lo_open else f"in [{lo:g}, {hi:g}]"
-        raise ConfigError(f"model 'mniw': {key} must be a finite number {bound}, got {value!r}")
-    return float(value)
 
 
 def _columns(targets: Any) -> tuple[str, ...]:
@@ -138,9 +129,9 @@ class MNIW(SegmentModel):
     def __init__(self, targets: Sequence[str] = ("y",), delta: float = 1e-4, nu: float = 3.0,
                  psi: float = 1.0, gamma: float = 0.0) -> None:
         self.targets = _columns(targets)
-        self.delta = _number("delta", delta, 0.0)
-        self.psi = _number("psi", psi, 0.0)
-        self.gamma = _number("gamma", gamma, 0.0, 1.0, lo_open=False)
+        self.delta = number_option("mniw", "delta", delta, 0.0)
+        self.psi = number_option("mniw", "psi", psi, 0.0)
+        self.gamma = number_option("mniw", "gamma", gamma, 0.0, 1.0, lo_open=False)
         d = len(self.targets)
         ok = isinstance(nu, int | float) and not isinstance(nu, bool) and np.isfinite(nu)
         if not ok or nu <= d - 1 or nu <= 0:

@@ -113,6 +113,13 @@ def test_two_chains_sharing_final_skill_merge_all_the_way_back():
     assert list(tree.to_dataframe()["id"]) == list(table["id"])
     assert table["parent"].isna().tolist() == [True, False, False]
     assert (table["n"] == [sum(s.n for s in n.segments) for n in tree.skills]).all()
+    # each demonstration's segments in time order: door, key, lock, tiling the demonstration
+    for demo in demos:
+        segs = forest.segments_of(demo.name)
+        assert [a for *_, a, _ in segs] == ["door", "key", "lock"]
+        assert segs[0][0] == 0 and all(a[1] == b[0] for a, b in zip(segs, segs[1:], strict=False))
+        assert {i for *_, i in segs} == {n.id for n in tree.skills}
+    assert forest.segments_of("no such demo") == []
     # round trip through JSON, statistics included: merging can go on after loading
     model = config.build_merge_model()
     back = SkillForest.from_json(forest.to_json(), model=model, demos=demos,

@@ -115,6 +115,13 @@ class SkillForest:
     def __len__(self) -> int:
         return len(self.roots)
 
+    def segments_of(self, demo: str) -> list[tuple[int, int, str, int]]:
+        """``(start, end, abstraction, node id)`` of demonstration ``demo``'s segments held by
+        the forest, in time order (excised wait segments are not in it)."""
+        return sorted((ref.start, ref.end, node.abstraction, node.id)
+                      for node in self.nodes.values() for ref in node.segments
+                      if ref.demo == demo)
+
     def tree_of(self, node_id: int) -> int:
         """Index of the tree holding ``node_id``."""
         node = self.nodes[node_id]

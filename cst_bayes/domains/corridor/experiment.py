@@ -103,14 +103,6 @@ def segment_and_merge(demos: list, config, progress: Callable[[str], None] | Non
     return forest, rows
 
 
-def _demo_nodes(forest, name: str) -> list[tuple[int, int, str, int]]:
-    out = []
-    for node in forest.nodes.values():
-        for ref in node.segments:
-            if ref.demo == name:
-                out.append((ref.start, ref.end, node.abstraction, node.id))
-    return sorted(out)
-
 
 def _merged(forest, names: list[str]) -> dict[str, bool]:
     """Whether each demonstration's skills all joined the main chain.
@@ -124,7 +116,7 @@ def _merged(forest, names: list[str]) -> dict[str, bool]:
     main = max(range(len(trees)), key=lambda i: len(trees[i].demos))
     out = {}
     for name in names:
-        segs = _demo_nodes(forest, name)
+        segs = forest.segments_of(name)
         out[name] = bool(segs) and all(
             forest.tree_of(nid) == main and len(forest.nodes[nid].demos) > 1
             for *_, nid in segs)

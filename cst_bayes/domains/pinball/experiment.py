@@ -52,8 +52,7 @@ def _write(path: Path, data: str | bytes) -> None:
 
 def demo_segments(forest, name: str) -> list[tuple[int, int, int]]:
     """``(start, end, node id)`` of demonstration ``name``'s segments, in time order."""
-    return sorted((ref.start, ref.end, node.id) for node in forest.nodes.values()
-                  for ref in node.segments if ref.demo == name)
+    return [(start, end, node) for start, end, _, node in forest.segments_of(name)]
 
 
 def chain_segments(forest, name: str) -> list[tuple[int, int]]:

@@ -54,15 +54,6 @@ def _write(path: Path, data: str | bytes) -> None:
     atomic_write(path, data)
 
 
-def _demo_segments(forest, name: str) -> list[tuple[int, int, str, int]]:
-    """``(start, end, abstraction, node id)`` of demonstration ``name``, in time order."""
-    out = []
-    for node in forest.nodes.values():
-        for ref in node.segments:
-            if ref.demo == name:
-                out.append((ref.start, ref.end, node.abstraction, node.id))
-    return sorted(out)
-
 
 def _figure15(chain: Any, demo: Any, library: Any) -> Figure:
     """The paper's Figure 15 for one demonstration: :func:`cst_bayes.plotting.plot_chain` with
@@ -106,7 +97,7 @@ def _figures(out: Path, forest, demos, chains, library, render: bool, seed: int)
     seen: set[str] = set()
     for demo in demos:
         frame = demo.frame
-        for start, end, abstraction, _ in _demo_segments(forest, demo.name):
+        for start, end, abstraction, _ in forest.segments_of(demo.name):
             label = abstraction if abstraction not in seen else None
             seen.add(abstraction)
             ax.plot(frame["x"].to_numpy()[start:end], frame["y"].to_numpy()[start:end],
@@ -197,10 +188,10 @@ def run(
     _write(out / "tree.json", forest.to_json(with_stats=False))
 
     expected = [abstraction for _, abstraction, _ in PAPER_TABLE2]
-    tree_of_first = forest.tree_of(_demo_segments(forest, demos[0].name)[0][3])
+    tree_of_first = forest.tree_of(forest.segments_of(demos[0].name)[0][3])
     rows = []
     for demo, frame in zip(demos, frames, strict=True):
-        segs = _demo_segments(forest, demo.name)
+        segs = forest.segments_of(demo.name)
         merged = all(forest.tree_of(nid) == tree_of_first
                      and len(forest.nodes[nid].demos) == len(demos) for *_, nid in segs)
         rows.append({
