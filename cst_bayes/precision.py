@@ -12,7 +12,8 @@ precision: they are meant to be traced inside the engine. Wrap such calls in
 
 The wrapper is also the library's one entry point into JAX, so it turns on the persistent
 compilation cache on the first call (:func:`cst_bayes.compile_cache.ensure`; a no-op after that,
-and never at import).
+and never at import) and sets XLA's CPU scheduler for tiny ops while no JAX backend exists yet
+(:func:`cst_bayes.xla_cpu.ensure`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import TypeVar
 
 import jax
 
-from cst_bayes import compile_cache
+from cst_bayes import compile_cache, xla_cpu
 
 __all__ = ["float64"]
 
@@ -44,6 +45,7 @@ def float64(fn: F) -> F:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
+        xla_cpu.ensure()
         compile_cache.ensure()
         if jax.config.jax_enable_x64:
             return fn(*args, **kwargs)

@@ -62,7 +62,11 @@ def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse
 
     Catches :class:`~cst_bayes.errors.CSTError` (bad config, demonstration, plugin) and
     :class:`OSError` (missing or unwritable file). Anything else is a bug and propagates.
+    Sets XLA's CPU scheduler for tiny ops first (:func:`cst_bayes.xla_cpu.ensure`).
     """
+    from cst_bayes import xla_cpu
+
+    xla_cpu.ensure()
     try:
         code = func(args)
     except BrokenPipeError:  # stdout closed early (``| head``): stop quietly
