@@ -98,8 +98,9 @@ def add_robot_experiment_options(parser: argparse.ArgumentParser, *, demos: int,
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
-def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace) -> dict:
-    """Check the options of :func:`add_robot_experiment_options` and call the domain's ``run``.
+def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace, **extra) -> dict:
+    """Check the options of :func:`add_robot_experiment_options` and call the domain's ``run``
+    (``extra``: the command's own keyword arguments, passed through).
 
     Raises:
         ConfigError: ``--demos < 1``, ``--seed < 0`` or ``--replay-trials < 0``, naming the
@@ -119,4 +120,4 @@ def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace) -> 
         print(msg, file=sys.stderr, flush=True)
 
     return run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
-               progress=None if args.quiet else say, replay_trials=args.replay_trials)
+               progress=None if args.quiet else say, replay_trials=args.replay_trials, **extra)

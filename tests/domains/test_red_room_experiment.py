@@ -119,7 +119,7 @@ def test_red_room_subcommand_fails_loudly_when_learning_is_not_optimal(monkeypat
     monkeypatch.setattr(learning, "learn_task", stuck)
     monkeypatch.setattr(recorder, "record_demonstrations", no_demonstrations)
     out = tmp_path / "out"
-    assert main(["red-room", "--seed", "5", "--demos", "2", "--replay-trials", "0",
+    assert main(["red-room", "--seed", "5", "--demos", "2", "--replay-trials", "0", "--jobs", "1",
                  "--out", str(out)]) == 2
     captured = capsys.readouterr()
     errors = [line for line in captured.err.splitlines() if "error" in line]
@@ -127,3 +127,33 @@ def test_red_room_subcommand_fails_loudly_when_learning_is_not_optimal(monkeypat
                       "for seed 5 after 30 episodes (found: navigate_handle)"]
     assert "match Table 2" not in captured.err + captured.out
     assert not list(out.glob("demo*.csv")) and not (out / "summary.json").exists()
+
+
+def stuck_learner(seed: int = 0, **kwargs):
+    """A learner that never finds the task (module level: sent to a second process)."""
+    import cst_bayes.domains.red_room.learning as learning
+
+    return learning.LearningResult(
+        episodes=30, episode_seconds=[1.0] * 30, episode_sim_seconds=[229.0] * 30,
+        episode_controllers=[["navigate_handle"]] * 30, episode_explored=[0] * 30,
+        policy=["navigate_handle"], optimal=False, model=learning.TransitionModel())
+
+
+def test_parallel_run_writes_nothing_when_learning_is_not_optimal(tmp_path):
+    """With ``parallel``, demonstrations are recorded and merged while the learner runs in a
+    second process; its failure must still leave no output that looks like success."""
+    from cst_bayes.domains.red_room.learning import LearningError
+
+    out = tmp_path / "out"
+    with pytest.raises(LearningError, match="seed 3 after 30 episodes"):
+        run(out, n_demos=1, seed=3, render=False, replay_trials=0, parallel=True,
+            learner=stuck_learner)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_red_room_subcommand_rejects_bad_jobs(capsys):
+    from cst_bayes.cli import main
+
+    assert main(["red-room", "--jobs", "3", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--jobs" in err[0]

@@ -9,7 +9,9 @@ figures.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -46,6 +48,19 @@ PAPER_TABLE2 = (
     ("J", "hand-switch", "Press the switch."),
 )
 """The paper's Table 2: letter, abstraction, description."""
+
+
+@contextlib.contextmanager
+def _second_process():
+    """A one-worker process pool (``spawn``: pybullet and XLA state are not fork-safe)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _write(path: Path, data: str | bytes) -> None:
@@ -132,6 +147,8 @@ def run(
     progress: Callable[[str], None] | None = None,
     replay_trials: int = 20,
     replay_augment: int = 5,
+    parallel: bool | None = None,
+    learner: Callable[..., Any] | None = None,
 ) -> dict[str, Any]:
     """Run the Red Room experiment and write its outputs into ``out``.
 
@@ -146,16 +163,27 @@ def run(
         replay_augment: start poses of the perturbed innate executions that the
             ``ridge_aug`` policies are also trained on
             (:func:`~cst_bayes.domains.red_room.replay.perturbed_executions`).
+        parallel: learn in a second process while this one records and merges the
+            demonstrations (default: when the process may use two or more cores). The
+            demonstrations are then recorded from the optimal controller sequence before the
+            learner has finished, and the learner is required to find exactly that sequence
+            (:meth:`~cst_bayes.domains.red_room.learning.LearningResult.require_optimal`)
+            before anything is written; since recording is deterministic given the sequence
+            and the seed, the outputs are identical to a sequential run's.
+        learner: the task learner, called as ``learner(seed=seed)`` and returning a
+            :class:`~cst_bayes.domains.red_room.learning.LearningResult` (default
+            :func:`~cst_bayes.domains.red_room.learning.learn_task`); a module-level function
+            when ``parallel`` (it is sent to the second process by reference).
 
     Returns:
         The summary (also written as ``summary.json``).
 
     Raises:
         LearningError: the task learner did not find the optimal controller sequence (checked
-            before any demonstration is recorded or written).
+            before any output is written).
     """
     from cst_bayes.domains.red_room.config import red_room_config
-    from cst_bayes.domains.red_room.learning import learn_task
+    from cst_bayes.domains.red_room.learning import OPTIMAL_POLICY, learn_task
     from cst_bayes.domains.red_room.recorder import record_demonstrations
     from cst_bayes.trees import build_tree
 
@@ -164,27 +192,43 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
 
-    say("learning the task (exploration + value iteration)")
-    learning = learn_task(seed=seed)
+    config = red_room_config(seed=seed, merge=MERGE_PRIOR)
+    library = config.build_library()
+    chains: list = []
+
+    def demonstrate_and_merge(policy):
+        say(f"recording {n_demos} demonstrations at 8 Hz")
+        frames = record_demonstrations(n=n_demos, seed=seed, policy=policy)
+        demos = [config.demonstration(frame, name=f"demo{k}") for k, frame in enumerate(frames)]
+        say("segmenting and merging (online MAP detector, then Eq. 12 vs Eq. 15)")
+        forest = build_tree(demos, library, config, method="online",
+                            progress=lambda name, chain: (chains.append(chain),
+                                                          say(f"  {name}: {len(chain)} skills")))
+        return frames, demos, forest
+
+    if parallel is None:
+        parallel = len(os.sched_getaffinity(0)) >= 2
+    if parallel:
+        # Speculative: the task learner (pybullet, one core) runs in a second process while
+        # this one demonstrates the optimal sequence and builds the tree; the learner must then
+        # find exactly that sequence, or nothing is written (see the docstring).
+        say("learning the task (exploration + value iteration) in a second process")
+        with _second_process() as pool:
+            learned = pool.submit(learner or learn_task, seed=seed)
+            frames, demos, forest = demonstrate_and_merge(OPTIMAL_POLICY)
+            say("waiting for the learner")
+            learning = learned.result()
+    else:
+        say("learning the task (exploration + value iteration)")
+        learning = (learner or learn_task)(seed=seed)
     # a non-optimal policy would be demonstrated, segmented and reported as if it were the task
     learning.require_optimal(seed)
     say(f"  {learning.episodes} episodes, policy: {' -> '.join(learning.policy)}")
-
-    say(f"recording {n_demos} demonstrations at 8 Hz")
-    frames = record_demonstrations(n=n_demos, seed=seed, policy=learning.policy)
-    config = red_room_config(seed=seed, merge=MERGE_PRIOR)
+    if not parallel:
+        frames, demos, forest = demonstrate_and_merge(learning.policy)
     _write(out / "config.toml", config.to_toml())
-    demos = []
     for k, frame in enumerate(frames):
         _write(out / f"demo{k}.csv", frame.to_csv(index=False))
-        demos.append(config.demonstration(frame, name=f"demo{k}"))
-
-    say("segmenting and merging (online MAP detector, then Eq. 12 vs Eq. 15)")
-    library = config.build_library()
-    chains: list = []
-    forest = build_tree(demos, library, config, method="online",
-                        progress=lambda name, chain: (chains.append(chain),
-                                                      say(f"  {name}: {len(chain)} skills")))
     _write(out / "tree.json", forest.to_json(with_stats=False))
 
     expected = [abstraction for _, abstraction, _ in PAPER_TABLE2]

@@ -132,6 +132,11 @@ def applicable(sim: RedRoom) -> list[str]:
     return acts
 
 
+def _counter() -> defaultdict:
+    """A fresh ``defaultdict(int)`` (a named function, so that a model can be pickled)."""
+    return defaultdict(int)
+
+
 @dataclass
 class TransitionModel:
     """Counts-based model of the controllers' effects on the abstract state.
@@ -148,7 +153,7 @@ class TransitionModel:
     counts: dict[tuple[AbstractState, str], int] = field(
         default_factory=lambda: defaultdict(int))
     outcomes: dict[tuple[AbstractState, str], dict[AbstractState, int]] = field(
-        default_factory=lambda: defaultdict(lambda: defaultdict(int)))
+        default_factory=lambda: defaultdict(_counter))
     seconds: dict[tuple[AbstractState, str], float] = field(
         default_factory=lambda: defaultdict(float))
     _values: dict[AbstractState, float] = field(default_factory=dict, repr=False)
