@@ -32,6 +32,7 @@ ordinary changepoint problems (pass the signal as the "reward").
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
@@ -229,6 +230,20 @@ class BayesLinear(SegmentModel):
         m = a.A.shape[-1] + b.A.shape[-1]
         y = self.residual(a) + self.residual(b)
         return self._log_evidence(m, a.logdet + b.logdet, y, n_a + n_b)
+
+    def log_evidence_blocks(self, stats: Sequence[BayesLinearStats], ns: Sequence[Any]):
+        """Eq. 15 for ``K`` groups: one noise variance, block-diagonal ``A``, stacked ``b``.
+
+        The block basis ``diag(Phi_1, ..., Phi_K)`` has a block-diagonal ``A + lambda I``, so
+        its log-determinant and the residual of Eq. 14 are sums over the groups: the evidence
+        costs ``K`` small residuals instead of one over a ``K m``-square matrix (the engine's
+        generic :func:`~cst_bayes.trees.evidence.block_diagonal_stats`, which the tests compare
+        this with).
+        """
+        m = sum(s.A.shape[-1] for s in stats)
+        y = sum(self.residual(s) for s in stats)
+        logdet = sum(s.logdet for s in stats)
+        return self._log_evidence(m, logdet, y, sum(ns))
 
     # -- oracles and posteriors --------------------------------------------------------------
     example_config = {"delta": 0.5, "u": 2.0, "v": 3.0, "gamma": 0.7}

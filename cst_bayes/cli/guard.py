@@ -62,11 +62,18 @@ def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse
 
     Catches :class:`~cst_bayes.errors.CSTError` (bad config, demonstration, plugin) and
     :class:`OSError` (missing or unwritable file). Anything else is a bug and propagates.
-    Sets XLA's CPU scheduler for tiny ops first (:func:`cst_bayes.xla_cpu.ensure`).
+    First sets XLA's CPU scheduler for tiny ops (:func:`cst_bayes.xla_cpu.ensure`) and one
+    BLAS thread (:func:`cst_bayes.blas_threads.limit`; a bad ``CST_BAYES_BLAS_THREADS`` is
+    reported like bad input).
     """
-    from cst_bayes import xla_cpu
+    from cst_bayes import blas_threads, xla_cpu
 
     xla_cpu.ensure()
+    try:
+        blas_threads.limit()
+    except ValueError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         code = func(args)
     except BrokenPipeError:  # stdout closed early (``| head``): stop quietly

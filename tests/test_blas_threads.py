@@ -1,0 +1,46 @@
+"""One BLAS thread for the command line (:mod:`cst_bayes.blas_threads`)."""
+
+from __future__ import annotations
+
+import pytest
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from cst_bayes import blas_threads
+
+
+def _blas_threads() -> set[int]:
+    return {pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"}
+
+
+def test_limit_caps_every_blas_pool(monkeypatch):
+    monkeypatch.delenv(blas_threads.ENV, raising=False)
+    with threadpool_limits(limits=2, user_api="blas"):  # restored afterwards
+        assert blas_threads.limit() == 1
+        assert _blas_threads() == {1}
+        assert blas_threads.limit(2) == 2
+        assert _blas_threads() <= {2} and _blas_threads()
+
+
+def test_env_chooses_or_turns_it_off(monkeypatch):
+    with threadpool_limits(limits=1, user_api="blas"):
+        monkeypatch.setenv(blas_threads.ENV, "off")
+        assert blas_threads.limit() is None
+        assert _blas_threads() == {1}  # left as it was
+        monkeypatch.setenv(blas_threads.ENV, " 2 ")
+        assert blas_threads.limit() == 2
+
+
+@pytest.mark.parametrize("bad", ["0", "-3", "many"])
+def test_bad_env_is_named(monkeypatch, bad):
+    monkeypatch.setenv(blas_threads.ENV, bad)
+    with pytest.raises(ValueError, match=blas_threads.ENV):
+        blas_threads.limit()
+
+
+def test_command_line_reports_a_bad_env_in_one_line(monkeypatch, capsys):
+    from cst_bayes.cli import main
+
+    monkeypatch.setenv(blas_threads.ENV, "many")
+    assert main(["segment", "nothing.csv", "--config", "nothing.toml"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and blas_threads.ENV in err[0]
