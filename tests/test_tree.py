@@ -230,6 +230,9 @@ def test_eq15_equals_eq12_on_explicit_block_basis_and_merge_on_concatenated_data
     ns = [len(data[k][1]) for k in keys]
     expect = explicit_block_log_evidence(model, [[data[k]] for k in keys])
     assert log_evidence_blocks(model, stats, ns) == pytest.approx(expect, abs=1e-9)
+    # the model's own K-group sum of residuals equals the engine's generic block basis
+    assert float(model.log_evidence_blocks(stats, ns)) == pytest.approx(
+        float(model.log_evidence(block_diagonal_stats(stats), sum(ns))), abs=1e-9)
     pair = log_evidence_blocks(model, stats[:2], ns[:2])  # model.log_evidence_separate
     assert float(model.log_evidence(block_diagonal_stats(stats[:2]), sum(ns[:2]))) == \
         pytest.approx(pair, abs=1e-9)
