@@ -54,6 +54,9 @@ def limit(threads: int | None = None) -> int | None:
         if threads < 1:
             raise ValueError(f"{ENV} must be a positive number of threads or 'off', got "
                              f"{os.environ.get(ENV)!r}")
+    # NumPy and SciPy each bring their own OpenBLAS (64- and 32-bit integers; JAX's CPU
+    # LAPACK calls SciPy's); threadpoolctl sees only libraries already loaded
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=threads, user_api="blas")

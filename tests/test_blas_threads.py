@@ -17,6 +17,8 @@ def test_limit_caps_every_blas_pool(monkeypatch):
     with threadpool_limits(limits=2, user_api="blas"):  # restored afterwards
         assert blas_threads.limit() == 1
         assert _blas_threads() == {1}
+        # NumPy's and SciPy's (which JAX's CPU LAPACK uses) are separate libraries
+        assert len([p for p in threadpool_info() if p["user_api"] == "blas"]) >= 2
         assert blas_threads.limit(2) == 2
         assert _blas_threads() <= {2} and _blas_threads()
 

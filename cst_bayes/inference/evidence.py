@@ -141,7 +141,11 @@ def _segment_stats(model, phi, reward, seg_id, model_id, is_start, is_end, num_s
         cur = select(is_start[t], empty, cur)
         cur = model.update(cur, phi[t, model_id[t]], reward[t])
         k = seg_id[t]
-        buf = jax.tree.map(lambda B, c: B.at[k].set(jnp.where(is_end[t], c, B[k])), buf, cur)
+        # written only at a segment's last step: a select over the whole buffer every step
+        # cost a third of the scan with the merge library's 216 x 216 statistics
+        buf = jax.lax.cond(is_end[t],
+                           lambda b: jax.tree.map(lambda B, c: B.at[k].set(c), b, cur),
+                           lambda b: b, buf)
         return (cur, buf), None
 
     buf0 = broadcast(empty, (num_segments,))
