@@ -3,7 +3,8 @@
 Every case runs as a fresh process, twice in a row (the second run is what a user sees once
 the persistent compilation cache is warm), old and new interleaved in the same run, so the
 ratios hold under the machine's load even where the absolute times do not. The new code gets a
-temporary, initially empty cache (``CST_BAYES_CACHE_DIR``); the old code has none.
+temporary, initially empty cache (``CST_BAYES_CACHE_DIR``); the old code has none, or one of
+its own with ``--old-cache``.
 
     python benchmarks/bench_cli.py --old /work/main --red-room DIR [--rounds 1]
 
@@ -54,6 +55,32 @@ def _timed(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, str]:
     return dt, out.stdout
 
 
+def _float_diffs(a, b, out: list[float]) -> bool:
+    """Walk two parsed JSON documents; True when they agree in everything but float values,
+    whose relative differences are appended to ``out``."""
+    if isinstance(a, float) and isinstance(b, float):
+        if a != b:
+            out.append(abs(a - b) / max(abs(a), abs(b), 1e-300))
+        return True
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_float_diffs(a[k], b[k], out) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(_float_diffs(x, y, out) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+def _compare(old: dict, new: dict) -> str:
+    """"same", or what differs: only float values (and by how much), or more."""
+    if old == new:
+        return "same"
+    rel: list[float] = []
+    if not _float_diffs(old, new, rel):
+        return "DIFFERENT OUTPUT"
+    return f"same but {len(rel)} floats (max rel. diff {max(rel):.1e})"
+
+
 def _parsed(path: Path) -> dict:
     d = json.loads(path.read_text())
     d.pop("config", None)
@@ -66,6 +93,9 @@ def main() -> None:
     ap.add_argument("--new", type=Path, default=Path(__file__).resolve().parents[1])
     ap.add_argument("--red-room", type=Path, help="a directory with demo0..4.csv, config.toml")
     ap.add_argument("--rounds", type=int, default=1, help="repeat each pair of runs")
+    ap.add_argument("--old-cache", action="store_true",
+                    help="give the old checkout a fresh compilation cache too (an old checkout "
+                         "that has the cache feature; without this flag it runs with none)")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_cli_"))
     sys.path.insert(0, str(args.new))
@@ -96,21 +126,23 @@ def main() -> None:
         outs = {}
         for _ in range(args.rounds):
             for which, repo in (("old", args.old), ("new", args.new)):
-                cache = Path(tempfile.mkdtemp(dir=work)) if which == "new" else None
+                cache = Path(tempfile.mkdtemp(dir=work)) if which == "new" or args.old_cache \
+                    else None
                 exe = str(repo / ".venv" / "bin" / "cst-bayes")
                 out = work / f"{which}.json"
                 for _run in range(2):
                     dt, _ = _timed([exe, *argv, "--out", str(out), "--quiet"], _env(cache), cwd)
                     times[which].append(dt)
                 outs[which] = _parsed(out)
-        same = "same" if outs["old"] == outs["new"] else "DIFFERENT OUTPUT"
+        same = _compare(outs["old"], outs["new"])
         rows.append((name, times, target, same))
         print(name, {k: [round(x, 2) for x in v] for k, v in times.items()}, same, flush=True)
     # the first segment() call in a fresh Python process, T = 10^4 (import excluded)
     times = {"old": [], "new": []}
     for _ in range(args.rounds):
         for which, repo in (("old", args.old), ("new", args.new)):
-            cache = Path(tempfile.mkdtemp(dir=work)) if which == "new" else None
+            cache = Path(tempfile.mkdtemp(dir=work)) if which == "new" or args.old_cache \
+                else None
             code = FIRST_CALL.format(repo=str(repo), cfg=str(work / "cfg.toml"),
                                      csv=str(work / "d10000.csv"))
             for _run in range(2):
