@@ -9,8 +9,10 @@ other jobs on the second core) and ``cst-bayes tree`` on the five Red Room demon
 2.5x slower (30.4 s instead of 12.0 s). JAX's CPU linear algebra calls the same LAPACK, so
 the setting covers it too.
 
-:func:`limit` caps the BLAS thread pools of the running process (``threadpoolctl``, which
-scikit-learn already depends on). The ``cst-bayes`` commands call it before they start
+:func:`limit` caps the BLAS thread pools of the running process: ``OPENBLAS_NUM_THREADS`` for
+the libraries not loaded yet (free when called first thing, as the command line does: loading
+SciPy's OpenBLAS early would cost 0.2 s), ``threadpoolctl`` (which scikit-learn already
+depends on) for those already loaded. The ``cst-bayes`` commands call it before they start
 (:func:`cst_bayes.cli.guard.run_guarded`); the library itself never changes a caller's
 thread pools: a notebook that wants the same can call ``cst_bayes.blas_threads.limit()``.
 
@@ -22,6 +24,7 @@ apply as usual).
 from __future__ import annotations
 
 import os
+import sys
 
 __all__ = ["ENV", "limit"]
 
@@ -55,9 +58,11 @@ def limit(threads: int | None = None) -> int | None:
             raise ValueError(f"{ENV} must be a positive number of threads or 'off', got "
                              f"{os.environ.get(ENV)!r}")
     # NumPy and SciPy each bring their own OpenBLAS (64- and 32-bit integers; JAX's CPU
-    # LAPACK calls SciPy's); threadpoolctl sees only libraries already loaded
-    import scipy.linalg  # noqa: F401
-    from threadpoolctl import threadpool_limits
+    # LAPACK calls SciPy's). One loaded later reads the variable when it starts; one already
+    # loaded is capped through threadpoolctl (which sees only libraries already loaded).
+    os.environ["OPENBLAS_NUM_THREADS"] = str(threads)
+    if "numpy" in sys.modules or "scipy" in sys.modules:
+        from threadpoolctl import threadpool_limits
 
-    threadpool_limits(limits=threads, user_api="blas")
+        threadpool_limits(limits=threads, user_api="blas")
     return threads

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
@@ -13,7 +17,10 @@ def _blas_threads() -> set[int]:
 
 
 def test_limit_caps_every_blas_pool(monkeypatch):
+    import scipy.linalg  # noqa: F401  (loads SciPy's own OpenBLAS)
+
     monkeypatch.delenv(blas_threads.ENV, raising=False)
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     with threadpool_limits(limits=2, user_api="blas"):  # restored afterwards
         assert blas_threads.limit() == 1
         assert _blas_threads() == {1}
@@ -46,3 +53,19 @@ def test_command_line_reports_a_bad_env_in_one_line(monkeypatch, capsys):
     assert main(["segment", "nothing.csv", "--config", "nothing.toml"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and blas_threads.ENV in err[0]
+
+
+def test_libraries_loaded_later_start_capped(tmp_path):
+    """Called first thing (as the command line does), before NumPy and SciPy are loaded."""
+    code = ("from cst_bayes import blas_threads; import sys; assert 'numpy' not in sys.modules\n"
+            "blas_threads.limit()\n"
+            "import numpy, scipy.linalg; from threadpoolctl import threadpool_info\n"
+            "print(sorted({p['num_threads'] for p in threadpool_info() "
+            "if p['user_api'] == 'blas'}), len(threadpool_info()))")
+    env = {k: v for k, v in os.environ.items()
+           if k not in (blas_threads.ENV, "OPENBLAS_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    threads, pools = out.stdout.split("]")
+    assert threads + "]" == "[1]" and int(pools) >= 2
