@@ -45,53 +45,66 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
 
     Returns:
         ``(carry, outs)`` as from ``lax.scan``.
+
+    Only starts ``s <= t`` can matter at step ``t``, so the steps are scanned in
+    :func:`evidence_chunks` chunks, and chunk ``c`` keeps statistics for the starts before its
+    own end only (a prefix of static size that grows from chunk to chunk; new starts join with
+    the model's empty statistics): ``(C + 1) / (2 C)`` of the full ``T x T`` square, 0.56 of it
+    for ``C = 8``. Every kept start is updated and scored exactly as in one scan over all
+    ``T`` starts, so the results are identical.
     """
     T, Q, m = data.phi.shape
-    starts = jnp.arange(T)
     update = jax.vmap(jax.vmap(model.update, in_axes=(0, 0, None)), in_axes=(0, None, None))
     evidence = jax.vmap(jax.vmap(model.log_evidence, in_axes=(0, None)), in_axes=(0, 0))
-    # starts in blocks of Bk: at step t only the blocks holding a start s <= t are updated and
-    # scored (the others pass through a lax.cond), about half of the O(T^2) work
-    Bk = min(EVIDENCE_BLOCK, T)
-    nb = -(-T // Bk)
-    Tp = nb * Bk
+    C = evidence_chunks(T)
+    L = -(-T // C)
+    empty = model.init(m)
 
-    def step(carry, t):
-        stats, feasible, user = carry
-        cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
-        feasible = jnp.where((starts == t)[:, None], data.allowed[t][None, :], cont)
+    def chunk_step(P):
+        s_idx = jnp.arange(P)
 
-        def update_block(args):
-            st, b = args
-            s_idx = b * Bk + jnp.arange(Bk)
-            st = select(s_idx <= t, update(st, data.phi[t], data.reward[t]), st)
-            return st, evidence(st, (t + 1 - s_idx).astype(data.phi.dtype))
+        def step(carry, t):
+            stats, feasible, user = carry
+            cont = feasible & data.allowed[t][None, :] & ~data.forced[t]
+            feasible = jnp.where((s_idx == t)[:, None], data.allowed[t][None, :], cont)
+            stats = select(s_idx <= t, update(stats, data.phi[t], data.reward[t]), stats)
+            ev = evidence(stats, (t + 1 - s_idx).astype(data.phi.dtype))
+            ev = jnp.where((s_idx <= t)[:, None] & feasible, ev, -jnp.inf)
+            if P < T:  # starts after this chunk's end: not begun yet
+                ev = jnp.concatenate([ev, jnp.full((T - P, Q), -jnp.inf, ev.dtype)])
+            user, out = body(user, t, ev)
+            return (stats, feasible, user), out
 
-        def idle_block(args):
-            ev_type = jax.eval_shape(update_block, args)[1]  # the model's evidence dtype
-            return args[0], jnp.full(ev_type.shape, -jnp.inf, ev_type.dtype)
+        return step
 
-        # a scan over the blocks writes each block in place (no copy of the whole table)
-        stats, ev = jax.lax.map(
-            lambda a: jax.lax.cond(a[1] <= t // Bk, update_block, idle_block, a),
-            (stats, jnp.arange(nb)))
-        ev = ev.reshape(Tp, Q)
-        ev = jnp.where((starts <= t)[:, None] & feasible, ev[:T], -jnp.inf)
-        user, out = body(user, t, ev)
-        return (stats, feasible, user), out
+    stats = broadcast(empty, (0, Q))
+    feasible = jnp.zeros((0, Q), dtype=bool)
+    user, outs = init, []
+    for c in range(C):
+        lo, hi = c * L, min((c + 1) * L, T)
+        if lo >= hi:
+            break
+        grow = hi - feasible.shape[0]
+        stats = jax.tree.map(lambda x, e: jnp.concatenate([x, e]), stats,
+                             broadcast(empty, (grow, Q)))
+        feasible = jnp.concatenate([feasible, jnp.zeros((grow, Q), dtype=bool)])
+        (stats, feasible, user), out = jax.lax.scan(chunk_step(hi), (stats, feasible, user),
+                                                    jnp.arange(lo, hi))
+        outs.append(out)
+    return user, jax.tree.map(lambda *xs: jnp.concatenate(xs), *outs)
 
-    stats0 = broadcast(model.init(m), (nb, Bk, Q))
-    feasible0 = jnp.zeros((T, Q), dtype=bool)
-    (_, _, carry), outs = jax.lax.scan(step, (stats0, feasible0, init), jnp.arange(T))
-    return carry, outs
+
+EVIDENCE_CHUNK_MIN = 512
+"""Inputs shorter than this are scanned in one chunk (the chunks' compile time is not worth
+it there)."""
+
+EVIDENCE_CHUNKS = 8
+"""Chunks of :func:`scan_evidence` for inputs of :data:`EVIDENCE_CHUNK_MIN` steps or more."""
 
 
-EVIDENCE_BLOCK = 16384
-"""Starts per block of :func:`scan_evidence`. A block is updated only once its first start is
-reached, which skips up to half of the O(T^2) triangle, but each block costs a dispatch per step:
-measured on the shared 2-core machine (Viterbi, T = 5,000, one process), blocks of 256 took
-8.3 s, of 1,024 5.6 s, one block 3.5 s. So the default is one block up to 16,384 steps; the
-blocked layout is kept for longer inputs, where the skipped half grows with T."""
+def evidence_chunks(T: int) -> int:
+    """How many chunks :func:`scan_evidence` splits ``T`` steps into."""
+    return 1 if T < EVIDENCE_CHUNK_MIN else min(EVIDENCE_CHUNKS, T)
 
 
 def _emit_row(carry, t, ev):
