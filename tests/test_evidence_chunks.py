@@ -41,7 +41,7 @@ def test_chunked_equals_one_chunk(monkeypatch, chunks):
 
 
 def test_default_chunks_equal_one_chunk_on_a_long_input(monkeypatch):
-    """The default layout (8 chunks from 512 steps) against one chunk at T = 600.
+    """The default layout (4 chunks from 512 steps) against one chunk at T = 600.
 
     Equality is exact for chunks of several starts; with chunks of one or two starts XLA may
     compile the tiny arrays differently and the last bit of a few evidence values can differ
@@ -51,7 +51,7 @@ def test_default_chunks_equal_one_chunk_on_a_long_input(monkeypatch):
     model = cfg.build_model()
     data = cfg.build_library().prepare(cfg.demonstration(piecewise_linear(600, seed=5)[0]))
     jitted = evidence.scan_evidence.__wrapped__
-    assert evidence.evidence_chunks(600) == evidence.EVIDENCE_CHUNKS == 8
+    assert evidence.evidence_chunks(600) == evidence.EVIDENCE_CHUNKS == 4
     chunked = exact.exact_map_segmentation(model, data, cfg.p)
     monkeypatch.setattr(evidence, "EVIDENCE_CHUNKS", 1)
     jitted.clear_cache()

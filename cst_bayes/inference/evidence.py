@@ -49,8 +49,8 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     Only starts ``s <= t`` can matter at step ``t``, so the steps are scanned in
     :func:`evidence_chunks` chunks, and chunk ``c`` keeps statistics for the starts before its
     own end only (a prefix of static size that grows from chunk to chunk; new starts join with
-    the model's empty statistics): ``(C + 1) / (2 C)`` of the full ``T x T`` square, 0.56 of it
-    for ``C = 8``. Every kept start is updated and scored exactly as in one scan over all
+    the model's empty statistics): ``(C + 1) / (2 C)`` of the full ``T x T`` square, 0.625 of
+    it for the default ``C = 4``. Every kept start is updated and scored exactly as in one scan over all
     ``T`` starts, so the results are identical.
     """
     T, Q, m = data.phi.shape
@@ -98,8 +98,14 @@ EVIDENCE_CHUNK_MIN = 512
 """Inputs shorter than this are scanned in one chunk (the chunks' compile time is not worth
 it there)."""
 
-EVIDENCE_CHUNKS = 8
-"""Chunks of :func:`scan_evidence` for inputs of :data:`EVIDENCE_CHUNK_MIN` steps or more."""
+EVIDENCE_CHUNKS = 4
+"""Chunks of :func:`scan_evidence` for inputs of :data:`EVIDENCE_CHUNK_MIN` steps or more.
+
+Each chunk is a scan of its own inside the compiled program, so more chunks do less work,
+``(C + 1) / (2 C)`` of the square, but compile for longer. Measured (exact Viterbi, 2-core
+machine under load, no compilation cache): 8 chunks took T = 3,000 from 1.10 s to 0.60 s warm
+but its first call from 2.8 s to 6.8 s; 4 chunks keep 0.625 of the work for half the extra
+compile time."""
 
 
 def evidence_chunks(T: int) -> int:
