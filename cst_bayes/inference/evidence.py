@@ -50,8 +50,8 @@ def scan_evidence(model, data: SegmentationData, body: Callable, init: Any):
     :func:`evidence_chunks` chunks, and chunk ``c`` keeps statistics for the starts before its
     own end only (a prefix of static size that grows from chunk to chunk; new starts join with
     the model's empty statistics): ``(C + 1) / (2 C)`` of the full ``T x T`` square, 0.625 of
-    it for the default ``C = 4``. Every kept start is updated and scored exactly as in one scan over all
-    ``T`` starts, so the results are identical.
+    it for the default ``C = 4``. Every kept start is updated and scored exactly as in one scan
+    over all ``T`` starts, so the results are identical.
     """
     T, Q, m = data.phi.shape
     update = jax.vmap(jax.vmap(model.update, in_axes=(0, 0, None)), in_axes=(0, None, None))
