@@ -29,6 +29,7 @@ import pandas as pd
 
 from cst_bayes.abstraction import AbstractionLibrary
 from cst_bayes.config import CSTConfig
+from cst_bayes.cores import available, split, thread_map
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference import online
@@ -250,7 +251,7 @@ def segment_many(
     merge_library, merge_model = _merge_builders(config, library, with_merge)
     datas = [library.prepare(d, model) for d in demos]
     if method == "exact":
-        results = [exact_map_segmentation(model, d, config.p) for d in datas]
+        results = thread_map(lambda d: exact_map_segmentation(model, d, config.p), datas)
     else:
         if keys is None:
             keys = jax.random.split(as_key(config.seed if seed is None else seed), len(datas))
@@ -258,9 +259,18 @@ def segment_many(
             raise ConfigError(f"segment_many: {len(keys)} keys for {len(datas)} demonstrations")
         else:
             keys = jnp.stack([as_key(k) for k in keys])
-        batch = online.online_map_segmentation_batch(model, stack_padded(datas),
-                                                     online_params(config), keys)
-        results = unstack(batch)
+        params = online_params(config)
+
+        def run(group: list[int]) -> list:
+            batch = online.online_map_segmentation_batch(
+                model, stack_padded([datas[i] for i in group]), params,
+                keys[group[0]:group[-1] + 1])
+            return unstack(batch)
+
+        # one batch per core, in threads (cst_bayes.cores): each demonstration's result is
+        # the same whatever else is in its batch
+        groups = split(list(range(len(datas))), available())
+        results = [r for part in thread_map(run, groups) for r in part]
     return [
         chain_from_result(r, d, library, model, method, config, demo.name,
                           None if merge_library is None else merge_library.features(demo),

@@ -64,6 +64,7 @@ from collections.abc import Callable, Iterable, Sequence
 import pandas as pd
 
 from cst_bayes.config import CSTConfig, MergeConfig
+from cst_bayes.cores import thread_map
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference.evidence import segment_stats
@@ -195,7 +196,11 @@ def build_tree(
     seed: int | None = None,
     progress: Callable[[str, SkillChain], None] | None = None,
 ) -> SkillForest:
-    """Segment demonstrations one after another and merge them into a forest of skill trees.
+    """Segment demonstrations and merge them, one after another, into a forest of skill trees.
+
+    Without the alignment bias the demonstrations are segmented first, side by side in
+    threads (:func:`cst_bayes.cores.thread_map`; the chains do not depend on it), then merged
+    in order; with it, each segmentation needs the forest so far and they run in turn.
 
     Args:
         demos: the demonstrations (DataFrames are read with the config's columns, named
@@ -230,12 +235,21 @@ def build_tree(
     if dupes:
         raise DemonstrationError(f"build_tree: demonstration names repeat: {dupes}; give each "
                                  "a unique name")
-    for demo in demos:
-        log_bias = None
-        if align and forest.nodes:
-            log_bias = alignment_log_bias(forest, demo, library, merge.alignment_variance)
-        chain = segment(demo, config, method=method, seed=seed, with_merge=True,
-                        log_bias=log_bias, library=library, model=model)
+    def segmented(demo: Demonstration, log_bias=None) -> SkillChain:
+        return segment(demo, config, method=method, seed=seed, with_merge=True,
+                       log_bias=log_bias, library=library, model=model)
+
+    # without the alignment bias the segmentations are independent of the forest: one per
+    # core, in threads (cst_bayes.cores), then merged in order as before
+    chains = None if align else thread_map(segmented, demos)
+    for i, demo in enumerate(demos):
+        if chains is not None:
+            chain = chains[i]
+        else:
+            log_bias = None
+            if forest.nodes:
+                log_bias = alignment_log_bias(forest, demo, library, merge.alignment_variance)
+            chain = segmented(demo, log_bias)
         if progress is not None:
             progress(demo.name, chain)
         forest = merge_chain(forest, chain, demo, merge_library, merge_model, merge)
