@@ -70,6 +70,18 @@ def main() -> None:
         res = unstack(run())
         out = {"seconds": dt, "steps_per_s": B * T / dt,
                "check": [digest(r) for r in res[:4]] + [sum(float(r.log_map) for r in res)]}
+    elif WHAT == "segment_many":  # the public call: batches per core, chains built
+        from cst_bayes.segmentation import segment_many
+
+        B, T = int(ARGS[0]), int(ARGS[1])
+        frames = [piecewise_linear(T, seed=1000 + i)[0] for i in range(B)]
+        segment_many(frames[:2], CFG, seed=0)  # compile
+        t0 = time.perf_counter()
+        chains = segment_many(frames, CFG, seed=0)
+        dt = time.perf_counter() - t0
+        out = {"seconds": dt, "steps_per_s": B * T / dt,
+               "check": [sum(float(c.log_map) for c in chains),
+                         [list(c.changepoints) for c in chains[:3]]]}
     elif WHAT in ("viterbi", "posterior"):
         T = int(ARGS[0])
         data = prepared(T, 0)

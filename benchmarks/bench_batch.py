@@ -1,6 +1,9 @@
-"""``segment_many``'s engine: 256 demonstrations x 1,000 steps in one batched call.
+"""``segment_many``: its engine (one batched call) and the public call, 256 x 1,000 steps.
 
-Old and new checkouts side by side in interleaved fresh processes (compile excluded).
+Old and new checkouts side by side in interleaved fresh processes (compile excluded). The
+engine row is one ``online_map_segmentation_batch`` call; the public row is
+``segment_many(frames, config)``, which the new code splits into one batch per core run in
+threads (:mod:`cst_bayes.cores`) and which builds the chains.
 
     python benchmarks/bench_batch.py --old /work/main [--rounds 2] [--B 256] [--T 1000]
 """
@@ -20,15 +23,19 @@ def main() -> None:
     ap.add_argument("--B", type=int, default=256)
     ap.add_argument("--T", type=int, default=1000)
     a = ap.parse_args()
-    v = {w: (repo, "many", (a.B, a.T), False) for w, repo in (("old", a.old), ("new", NEW))}
+    v = {f"{w} {what}": (repo, what, (a.B, a.T), False)
+         for what in ("many", "segment_many") for w, repo in (("old", a.old), ("new", NEW))}
     r = rounds(v, a.rounds)
     print("\n" + header(a.old, a.rounds) + "\n")
-    print(f"| segment_many engine, {a.B} x {a.T:,} | seconds | steps/s |")
-    print("|---|---:|---:|")
-    for w in ("old", "new"):
-        print(f"| {w} | {median(r[w], 'seconds'):.2f} | {median(r[w], 'steps_per_s'):,.0f} |")
-    ratio = median(r["new"], "steps_per_s") / median(r["old"], "steps_per_s")
-    print(f"\nnew/old throughput: {ratio:.2f}x; results identical: {same(r['old'], r['new'])}")
+    print(f"| {a.B} x {a.T:,} | old s | new s | old steps/s | new steps/s | new/old | "
+          "same result |")
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for what, label in (("many", "engine, one batched call"),
+                        ("segment_many", "segment_many(frames, config)")):
+        o, n = r[f"old {what}"], r[f"new {what}"]
+        print(f"| {label} | {median(o, 'seconds'):.2f} | {median(n, 'seconds'):.2f} | "
+              f"{median(o, 'steps_per_s'):,.0f} | {median(n, 'steps_per_s'):,.0f} | "
+              f"{median(n, 'steps_per_s') / median(o, 'steps_per_s'):.2f}x | {same(o, n)} |")
 
 
 if __name__ == "__main__":
