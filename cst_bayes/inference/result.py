@@ -125,6 +125,11 @@ def decode(result: MapSegmentation, num_steps: int | None = None) -> list[tuple[
 
 
 def unstack(batch: MapSegmentation) -> list[MapSegmentation]:
-    """Split a result with a leading batch axis (from ``segment_many``) into single results."""
+    """Split a result with a leading batch axis (from ``segment_many``) into single results.
+
+    The batch is copied to host memory once and sliced there (NumPy arrays): slicing every
+    leaf of every member on the device cost one dispatch each, 1.3 s for 64 members.
+    """
     n = int(np.shape(batch.log_map)[0])
-    return [jax.tree_util.tree_map(lambda x, i=i: x[i], batch) for i in range(n)]
+    host = jax.device_get(batch)
+    return [jax.tree_util.tree_map(lambda x, i=i: x[i], host) for i in range(n)]
