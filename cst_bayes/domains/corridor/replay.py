@@ -173,7 +173,7 @@ def _start(sim: Corridor, letter: int, frame: pd.DataFrame, row: dict[str, Any],
     sen = sim.sensor
     for colour in COLOURS:
         if not sen.visible[colour]:
-            sen._store(colour, frame[feature_columns(colour)].iloc[t0].to_numpy(float))
+            sen.remember(colour, frame[feature_columns(colour)].iloc[t0].to_numpy(float))
     for _ in range(2):
         sim.step("torso", (0.0, 0.0))
 

@@ -69,6 +69,9 @@ disc seen more obliquely is too thin an ellipse for the colour-blob detector. (T
 door's marker faces across the doorway: from the doorway it is seen at more than 60
 degrees.)"""
 RAY_STANDOFF = 0.02
+REMEMBERED = "remembered"
+"""The source of a value held from memory (no marker's name: its next measurement restarts
+the track)."""
 
 
 def feature_columns(colour: str) -> list[str]:
@@ -196,6 +199,21 @@ class CorridorSensor:
         lx, ly, lz = z[2:] / 100
         self.est_xyz[colour] = self.robot.hand_world() + np.array([c * lx - s * ly,
                                                                    s * lx + c * ly, lz])
+
+    def remember(self, colour: str, z: np.ndarray) -> None:
+        """Hold ``z`` for a colour out of view, a value from the robot's memory (a replay's
+        start: what the demonstration held there) whose marker is unknown.
+
+        The next measurement of the colour restarts its track from the raw measurement, as a
+        switch of marker does: filtering it against the remembered value would blend two
+        different places (the open door's held purple and the panel coming into view gave the
+        panel's features a bearing 30 degrees off for several steps, and the drive to the
+        panel's initiation set accepted them).
+        """
+        self._store(colour, np.asarray(z, float))
+        self.visible[colour] = False
+        self.source[colour] = None
+        self.last_source[colour] = REMEMBERED
 
     def predicted(self, colour: str) -> np.ndarray:
         """A colour's features predicted from its world estimate and the robot's odometry
