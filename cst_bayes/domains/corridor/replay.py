@@ -63,7 +63,7 @@ from cst_bayes.domains.corridor.world import (
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
-           "succeeded", "demos_needed"]
+           "succeeded", "demos_needed", "replay_chain"]
 
 TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
 """Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
@@ -295,3 +295,79 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     return {"demos_needed": needed, "rates": rates, "curve": curve,
             "goal_stop": {"demos_needed": g_needed, "rates": g_rates, "curve": g_curve},
             "note": note, "trials": trials}
+
+
+def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: bool) -> bool:
+    """Run one skill of a chain until it terminates; False if it timed out.
+
+    Terminates as in :func:`replay_skill`: *learned*, when ``stop`` (the next skill's
+    initiation classifier) accepts twice in a row, or for f when the panel registers the
+    press; otherwise (``learned=False``) when the skill's ground-truth goal holds. While
+    driving the arm is retracted in the background, as the operator's was.
+    """
+    from cst_bayes.domains.red_room.robot import RETRACTED
+
+    mode = "torso" if skill.abstraction.name.startswith("torso") else "hand"
+    cols = list(skill.abstraction.columns)
+    lo, hi = skill.action_range
+    accepted = 0
+    for _ in range(max_steps):
+        row = sim.observe()
+        if letter == "f" and sim.done:
+            return True
+        if not learned and succeeded(letter, sim):
+            return True
+        if learned and stop is not None:
+            nxt = np.array([[row[c] for c in stop.abstraction.columns]])
+            accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+            if accepted >= 2:
+                return True
+        action = np.clip(skill.act(np.array([[row[c] for c in cols]]))[0], lo, hi)
+        sim.step(mode, tuple(float(a) for a in action),
+                 arm_goal=RETRACTED if mode == "torso" else None)
+    return bool(letter == "f" and sim.done)
+
+
+def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
+                 trials: int = 10, seed: int = 0,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Replay the whole chain a-f from perturbed starts, each skill handing over to the next.
+
+    The six skills are fitted from all of ``data``; each trial puts the robot down at a
+    demonstration's start moved by up to :data:`TORSO_PERTURBATION` (the door shut) and runs
+    a, b, ..., f in turn, each until it terminates. Two terminations are measured on separate
+    rollouts from the same starts: the *learned* one (the next skill's initiation classifier;
+    the panel press for f) and the paper's hand-coded *goal* stop (the skill's ground-truth
+    goal). A trial succeeds when the panel registers the press; a skill that does not
+    terminate within twice its longest demonstrated duration plus 2 s ends the trial.
+
+    Returns:
+        ``{"learned": {"rate", "reached"}, "goal": {...}, "trials"}``: ``reached`` counts, per
+        trial, the skills that terminated (6: the panel pressed).
+    """
+    say = progress or (lambda msg: None)
+    library = config.build_library().with_options(order=config.merge_settings.order)
+    skills = [fit_skill(k, data, library, seed=seed) for k in range(len(LETTERS))]
+    longest = [max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
+                   for _, _, r in data) for k in range(len(LETTERS))]
+    out: dict[str, Any] = {"trials": trials, "demonstrations": len(data)}
+    with Corridor(seed=seed) as sim:
+        for kind in ("learned", "goal"):
+            rng = np.random.default_rng([seed, 77])
+            reached = []
+            for _ in range(trials):
+                _, frame, row = data[int(rng.integers(len(data)))]
+                _start(sim, 0, frame, row, rng)
+                done = 0
+                for k, letter in enumerate(LETTERS):
+                    stop = skills[k + 1] if k + 1 < len(skills) else None
+                    if not _execute(sim, skills[k], stop, letter, 2 * longest[k] + 16,
+                                    learned=kind == "learned"):
+                        break
+                    done = k + 1
+                reached.append(done)
+            rate = sum(r == len(LETTERS) for r in reached) / trials
+            out[kind] = {"rate": rate, "reached": reached}
+            say(f"  whole chain, {kind} stop: {rate:.0%} of {trials} starts press the panel; "
+                f"skills completed per start {reached}")
+    return out
