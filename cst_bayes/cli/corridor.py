@@ -35,6 +35,7 @@ def register(subparsers) -> None:
     add_robot_experiment_options(
         p, demos=12, demos_help="teleoperated runs (default 12)",
         seed_help="seed of the runs and the detector", replay_trials=10,
-        replay_help="replays per skill and demonstration count (default 10; 0 skips)",
+        replay_help="replays per skill and demonstration count, and whole-chain replays "
+                    "(default 10; 0 skips)",
         render_help="also render the world (TinyRenderer)")
     p.set_defaults(func=_run)

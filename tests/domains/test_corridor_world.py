@@ -159,3 +159,30 @@ def test_filter_reduces_noise_and_dropout_holds_values() -> None:
         raw_sd = SIGMA_DIST[0] + SIGMA_DIST[1] * truth
         # a gain-0.5 filter's stationary sd is raw / sqrt(3); 5 samples bound it loosely
         assert np.abs(np.asarray(dists[22:]) - truth).max() < 3 * raw_sd
+
+
+@pytest.mark.parametrize("remembered", [True, False])
+def test_a_remembered_value_restarts_the_track_at_the_next_measurement(remembered: bool) -> None:
+    """A replay's start holds what the demonstration remembered of a marker out of view
+    (``remember``): its next measurement restarts the track from the raw measurement. Stored
+    as an ordinary estimate instead, the gain-0.5 filter blends it with the measurement (the
+    held door value made the panel's bearing 30 degrees off): this contrast shows the test can
+    fail."""
+    with Corridor(seed=2, noise=True, pose=(320, -60, np.pi / 2)) as sim:  # panel behind
+        sim.step("torso", (0.0, 0.0))
+        assert sim.observe()["purple_visible"] == 0.0
+        held = np.array([70.0, 0.15, 40.0, 5.0, 0.0])  # a door reading from long ago
+        if remembered:
+            sim.sensor.remember("purple", held)
+        else:
+            sim.sensor._store("purple", held)
+        # turned to face the panel, 160 cm away (the robot moved, the sensor's memory kept)
+        sim.robot.set_pose((3.2, -0.6, -np.pi / 2))
+        sim.step("torso", (0.0, 0.0))
+        row = sim.observe()
+        panel = np.asarray(MARKERS["panel"].centre) * 100
+        truth = np.hypot(panel[0] - 320, panel[1] + 60)
+        assert row["purple_visible"] == 1.0
+        error = abs(row["torso_purple_dist"] - truth)
+        # raw noise sd 1.4 cm at 160 cm: 5 sd; the blend is off by 44 cm (measured)
+        assert (error < 7.0) == remembered

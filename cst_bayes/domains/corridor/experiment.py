@@ -269,6 +269,12 @@ def run(out: str | Path = "out", n_demos: int = 12, seed: int = 0, render: bool 
                 if skill_letters(by_name[d.name]["kept"])]
         summary["replay"] = demos_needed(good, config, trials=replay_trials, seed=seed,
                                          progress=say)
+        if good:
+            from cst_bayes.domains.corridor.replay import replay_chain
+
+            say(f"replaying the whole chain a-f from {replay_trials} perturbed starts")
+            summary["replay"]["chain"] = replay_chain(good, config, trials=replay_trials,
+                                                      seed=seed, progress=say)
     summary["figures"] = _figures(out, forest, demos, [r.frame for r in usable], rows, config,
                                   render)
     _write(out / "table1.md", _table1(summary))
@@ -308,6 +314,15 @@ def _table1(summary: dict[str, Any]) -> str:
     lines += ["", "Discarded runs:"]
     lines += [f"- {d['file'] or '(no file)'}: {d['discard_reason']}"
               for d in summary["demonstrations"] if not d["usable"]] or ["- none"]
+    chain = rep.get("chain")
+    if chain:
+        lines += ["", f"Whole chain a-f (the six skills fitted from all {chain['demonstrations']} "
+                  f"a-f demonstrations, each handing over to the next), {chain['trials']} "
+                  "perturbed starts: the panel pressed from "
+                  f"{100 * chain['learned']['rate']:.0f}% with the learned stops (skills "
+                  f"completed per start: {chain['learned']['reached']}) and "
+                  f"{100 * chain['goal']['rate']:.0f}% with the goal stops "
+                  f"({chain['goal']['reached']})."]
     if rep:
         lines += ["", rep.get("note", "")]
     return "\n".join(lines) + "\n"
