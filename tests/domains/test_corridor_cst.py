@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from cst_bayes.domains.corridor.config import corridor_config
@@ -40,3 +41,24 @@ def test_one_demonstration_segments_into_a_to_f() -> None:
     for seg, name in zip(kept, expect, strict=True):
         share = (phase[seg.start:seg.end] == name).mean()
         assert share > 0.8, (seg, name, share)
+
+
+def test_the_standstill_while_the_door_swings_is_idle_and_driving_is_not() -> None:
+    """The operator stands while the door swings clear (the door's marker moves, so the
+    engine's state-stillness rule misses it): every commanded action there is zero, so the
+    corridor's idle rule makes it a wait skill; no stretch of driving or pushing is idle."""
+    from cst_bayes.domains.corridor.experiment import is_idle
+    from cst_bayes.domains.corridor.sim import ACTION_COLUMNS
+
+    rec = record_demonstrations(4, seed=2)[3]  # seed 2's demo3: it segmented as b, idle, c
+    frame = rec.frame
+    acts = frame[list(ACTION_COLUMNS)].to_numpy(float)
+    phase = frame["phase"].to_numpy()
+    after_push = int(np.flatnonzero(phase == "push_door")[-1]) + 1
+    v = frame["act_v"].to_numpy()
+    moving = after_push + int(np.flatnonzero(np.abs(v[after_push:]) > 0)[0])
+    assert moving - after_push >= 8  # a standstill of at least 1 s
+    assert is_idle(acts[after_push:moving])
+    for name in ("drive_door", "push_door", "turn", "drive_panel", "press_panel"):
+        idx = np.flatnonzero(phase == name)
+        assert not is_idle(acts[idx[0]:idx[-1] + 1]), name

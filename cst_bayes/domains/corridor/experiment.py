@@ -14,6 +14,14 @@ than :data:`MIN_SKILL_STEPS` (1 s) is reported in ``segments`` with ``"transient
 removed before merging, like a wait skill: a skill that lasts less than a second has no
 policy worth learning. ``summary.json`` keeps every raw segment, so the count with and
 without this rule is visible.
+
+**Idle segments are wait skills.** Footnote 7's wait skill is one "where the robot did
+nothing". The engine's rule (:mod:`cst_bayes.trees.waits`) reads that from the abstraction's
+state standing still, which misses the operator standing while the door swings clear: the
+door's purple marker moves, so the torso-purple state does (10 of the 13 usable runs of seeds
+0-9 that did not segment into a-f had such a segment between b and c). A segment in which
+every commanded action is zero (:data:`IDLE_ACTION`) is therefore also a wait (``"idle":
+true``, ``"wait": true``) and removed before merging like the engine's waits.
 """
 
 from __future__ import annotations
@@ -25,7 +33,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "run", "segment_and_merge",
+import numpy as np
+
+__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "IDLE_ACTION", "is_idle", "run", "segment_and_merge",
            "skill_letters"]
 
 PAPER_TABLE1 = (
@@ -41,12 +51,25 @@ EXPECTED = tuple(a for _, a, _, _ in PAPER_TABLE1)
 """The six skills' abstractions in order."""
 MIN_SKILL_STEPS = 8
 """Segments shorter than this (1 s at 8 Hz) are transients (see the module docstring)."""
+IDLE_ACTION = 1e-9
+"""A segment in which every commanded action is within this of zero is idle: a wait skill."""
 
 
 def _write(path: Path, data: str | bytes) -> None:
     from cst_bayes.output import atomic_write
 
     atomic_write(path, data)
+
+
+def is_idle(actions: np.ndarray) -> bool:
+    """Whether a segment's commanded actions ``(n, k)`` are all zero: the robot did nothing
+    (footnote 7's wait skill; see the module docstring).
+
+    >>> is_idle(np.zeros((12, 2))), is_idle(np.array([[0.0, 0.0], [3.0, 0.0]]))
+    (True, False)
+    """
+    actions = np.asarray(actions, float)
+    return bool(actions.size and np.all(np.abs(actions) <= IDLE_ACTION))
 
 
 def skill_letters(abstractions: list[str]) -> list[str] | None:
@@ -86,12 +109,15 @@ def segment_and_merge(demos: list, config, progress: Callable[[str], None] | Non
     for demo in demos:
         chain = segment(demo, config, with_merge=True, library=library, model=model)
         raw, kept = [], []
+        actions = demo.states(list(config.action_columns))
         for s in chain.segments:
             transient = s.end - s.start < min_steps
-            wait = bool(is_wait(s, demo, library, merge.wait_tolerance)[0]) and merge.excise_waits
+            idle = is_idle(actions[s.start:s.end])
+            wait = (bool(is_wait(s, demo, library, merge.wait_tolerance)[0]) or idle) \
+                and merge.excise_waits
             raw.append({"start": int(s.start), "end": int(s.end), "abstraction": s.abstraction,
-                        "transient": bool(transient), "wait": wait})
-            if not transient:
+                        "transient": bool(transient), "wait": wait, "idle": idle})
+            if not (transient or (idle and merge.excise_waits)):
                 kept.append(s)
         chain = dataclasses.replace(chain, segments=tuple(kept))
         forest = merge_chain(forest, chain, demo, merge_library, merge_model, merge)

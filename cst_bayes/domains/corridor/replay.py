@@ -178,7 +178,23 @@ def _start(sim: Corridor, letter: int, frame: pd.DataFrame, row: dict[str, Any],
         sim.step("torso", (0.0, 0.0))
 
 
-def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> tuple[bool, bool]:
+def _hands_over(skill, stop, row: dict[str, float], rule: str) -> bool:
+    """Whether the learned stop accepts this step: ``stop`` (the next skill) claims the state.
+
+    ``"absolute"``: the next skill's initiation classifier puts the state in its set
+    (probability above 0.5); ``"relative"``: its probability exceeds the current skill's own
+    initiation probability at the state.
+    """
+    nxt = np.array([[row[c] for c in stop.abstraction.columns]])
+    p_next = float(stop.initiation_probability(nxt)[0])
+    if rule == "absolute":
+        return p_next > 0.5
+    cur = np.array([[row[c] for c in skill.abstraction.columns]])
+    return p_next > float(skill.initiation_probability(cur)[0])
+
+
+def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
+                 rule: str = "relative") -> tuple[bool, bool]:
     """Run ``skill``'s policy from the current state, judged with two stopping conditions.
 
     * *learned*: stop when ``stop`` (the next skill's initiation classifier) accepts the state
@@ -208,8 +224,7 @@ def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> tup
                 if sim.done:
                     learned = True
             elif stop is not None:
-                nxt = np.array([[row[c] for c in stop.abstraction.columns]])
-                accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+                accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
                 if accepted >= 2:
                     learned = succeeded(letter, sim)
         if learned is not None and goal:
@@ -297,7 +312,8 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             "note": note, "trials": trials}
 
 
-def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: bool) -> bool:
+def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: bool,
+             rule: str = "relative") -> bool:
     """Run one skill of a chain until it terminates; False if it timed out.
 
     Terminates as in :func:`replay_skill`: *learned*, when ``stop`` (the next skill's
@@ -318,8 +334,7 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
         if not learned and succeeded(letter, sim):
             return True
         if learned and stop is not None:
-            nxt = np.array([[row[c] for c in stop.abstraction.columns]])
-            accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+            accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
             if accepted >= 2:
                 return True
         action = np.clip(skill.act(np.array([[row[c] for c in cols]]))[0], lo, hi)
