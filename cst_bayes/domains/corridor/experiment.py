@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "IDLE_ACTION", "is_idle", "run", "segment_and_merge",
-           "skill_letters"]
+__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "IDLE_ACTION", "is_idle", "run",
+           "segment_and_merge", "skill_letters"]
 
 PAPER_TABLE1 = (
     ("a", "torso-purple", "Drive to door.", 2),
