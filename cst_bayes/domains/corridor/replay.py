@@ -27,10 +27,34 @@ demonstrated.
 
 **Stopping**: two conditions are measured from the same rollouts (:func:`replay_skill`):
 *learned*, when the *next* skill's learned initiation classifier (fitted from the same ``n``
-demonstrations) accepts the state for two consecutive steps (the last skill, f: when the panel
+demonstrations) claims the state for two consecutive steps (the last skill, f: when the panel
 registers the press); and *goal*, the paper's hand-coded stop, as soon as the skill's goal
 holds. Every replay also ends at a timeout (twice the skill's longest demonstrated duration
 plus 2 s). ``demos_needed`` is for the learned stop, ``goal_stop`` for the other.
+
+"Claims" is the *relative* rule (:func:`_hands_over`): the next skill's initiation probability
+exceeds the current skill's own at the state. Why not the classifier's own decision
+(probability above 0.5, ``rule="absolute"``): each classifier is trained with its skill's
+states against every other demonstration state, with balanced class weights, so its 0.5 line
+is placed by how many states of *all* the other skills lie near it, not by where the current
+skill ends; comparing the two skills that meet at the boundary asks the question the stop is
+for (which skill's states does this one resemble more) with no threshold to choose. Measured
+on the seed-0 demonstrations (10 replays per count, n = 1, 2, 3, 5): the turn d, 7, 6, 7, 8
+of 10 with the 0.5 rule and 9, 8, 9, 9 with the relative one; pushing the door b, 9 and 10 of
+10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work (see
+docs/corridor.md: d's classifier reads the yellow marker, which c's policy rarely brings into
+view).
+
+A replay starts with the markers out of view holding the demonstration's values
+(:meth:`~cst_bayes.domains.corridor.sensing.CorridorSensor.remember`): the robot's memory,
+from an unknown marker, so their next measurement restarts the track. (Stored as ordinary
+estimates, the held door value was filtered into the panel's first measurements, giving it
+a bearing 30 degrees off: e's classifier accepted that state 20-25 degrees before the turn was
+done, in every replay of d.)
+
+**Whole chain** (:func:`replay_chain`): the six skills fitted from all the demonstrations
+run in turn from a perturbed start of a, each until its learned stop (or its goal), the next
+starting from wherever it stopped.
 
 **Success** is judged on the ground truth, per skill (:func:`succeeded`): a ends within the
 door-pushing standoff, b has released the door's latch, c ends in the junction before the back
