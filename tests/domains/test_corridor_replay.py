@@ -57,3 +57,27 @@ def test_hand_skills_replay_from_perturbed_starts(k: int) -> None:
             _start(sim, k, frame, row, rng)
             goals += replay_skill(sim, skill, stop, "abcdef"[k], 120)[1]
     assert goals >= 3
+
+
+class _Stub:
+    """A skill whose initiation probability is fixed (the stop rule reads nothing else)."""
+
+    def __init__(self, p: float) -> None:
+        self.p = p
+        self.abstraction = type("A", (), {"columns": ("s",)})()
+
+    def initiation_probability(self, states: np.ndarray) -> np.ndarray:
+        return np.full(len(states), self.p)
+
+
+@pytest.mark.parametrize(("p_cur", "p_next", "relative", "absolute"),
+                         [(0.9, 0.6, False, True), (0.2, 0.4, True, False),
+                          (0.1, 0.05, False, False), (0.3, 0.8, True, True)])
+def test_the_learned_stop_compares_the_two_skills(p_cur, p_next, relative, absolute) -> None:
+    """Relative rule: hand over when the next skill claims the state more than the current
+    one; absolute rule: when the next skill's classifier alone is above 0.5."""
+    from cst_bayes.domains.corridor.replay import _hands_over
+
+    row = {"s": 0.0}
+    assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "relative") is relative
+    assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "absolute") is absolute
