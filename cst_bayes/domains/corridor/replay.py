@@ -209,6 +209,8 @@ def _hands_over(skill, stop, row: dict[str, float], rule: str) -> bool:
     (probability above 0.5); ``"relative"``: its probability exceeds the current skill's own
     initiation probability at the state.
     """
+    if rule not in ("absolute", "relative"):
+        raise ValueError(f"rule must be 'absolute' or 'relative', got {rule!r}")
     nxt = np.array([[row[c] for c in stop.abstraction.columns]])
     p_next = float(stop.initiation_probability(nxt)[0])
     if rule == "absolute":
@@ -342,8 +344,12 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
 
     Terminates as in :func:`replay_skill`: *learned*, when ``stop`` (the next skill's
     initiation classifier) accepts twice in a row, or for f when the panel registers the
-    press; otherwise (``learned=False``) when the skill's ground-truth goal holds. While
-    driving the arm is retracted in the background, as the operator's was.
+    press; otherwise (``learned=False``) when the skill's ground-truth goal holds, for b the
+    door open (past ``DOOR_OPEN_AT``) rather than its latch released: the hand-coded stop
+    is the next skill's initiation set, and c can start only once the doorway is clear (the
+    operator waited for it; stopped at the latch, c drove into the swinging door from all 10
+    seed-0 starts). While driving the arm is retracted in the background, as the operator's
+    was.
     """
     from cst_bayes.domains.red_room.robot import RETRACTED
 
@@ -355,7 +361,7 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
         row = sim.observe()
         if letter == "f" and sim.done:
             return True
-        if not learned and succeeded(letter, sim):
+        if not learned and (sim.logic.door_open() if letter == "b" else succeeded(letter, sim)):
             return True
         if learned and stop is not None:
             accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
