@@ -344,12 +344,9 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
 
     Terminates as in :func:`replay_skill`: *learned*, when ``stop`` (the next skill's
     initiation classifier) accepts twice in a row, or for f when the panel registers the
-    press; otherwise (``learned=False``) when the skill's ground-truth goal holds, for b the
-    door open (past ``DOOR_OPEN_AT``) rather than its latch released: the hand-coded stop
-    is the next skill's initiation set, and c can start only once the doorway is clear (the
-    operator waited for it; stopped at the latch, c drove into the swinging door from all 10
-    seed-0 starts). While driving the arm is retracted in the background, as the operator's
-    was.
+    press; otherwise (``learned=False``) when the skill's ground-truth goal holds
+    (:func:`succeeded`). While driving the arm is retracted in the background, as the
+    operator's was.
     """
     from cst_bayes.domains.red_room.robot import RETRACTED
 
@@ -361,7 +358,7 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
         row = sim.observe()
         if letter == "f" and sim.done:
             return True
-        if not learned and (sim.logic.door_open() if letter == "b" else succeeded(letter, sim)):
+        if not learned and succeeded(letter, sim):
             return True
         if learned and stop is not None:
             accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
