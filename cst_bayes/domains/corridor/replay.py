@@ -329,7 +329,8 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             f"+-{np.rad2deg(tp[2]):.0f} degrees (torso skills) or +-{hp[0]:.0f} cm and "
             f"+-{np.rad2deg(hp[2]):.0f} degrees (hand skills); policies: the skills' ridge "
             "regressions (5th-order Fourier, lambda by 10-fold CV); stop: the next skill's "
-            "learned initiation classifier (the panel press for f), and beside it the paper's "
+            "learned initiation probability exceeding the current skill's, two steps in a row "
+            "(the panel press for f), and beside it the paper's "
             "hand-coded stop (stop when the skill's goal holds); success judged on the "
             "ground truth (cst_bayes/domains/corridor/replay.py). '-' / None: not reached "
             "with every usable demonstration.")
