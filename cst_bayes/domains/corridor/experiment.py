@@ -321,6 +321,8 @@ def _table1(summary: dict[str, Any]) -> str:
              f"for perceptual data loss (paper: 3 of 12); of the {n} usable, "
              f"{summary['table1_matches']} segment into the six skills a-f (paper: all 9) and "
              f"{summary['merged_into_one_chain']} merge into one chain (paper: 8 of 9).", "",
+             "Rates: at the count that reached 9 of 10, or with every a-f demonstration "
+             "('-': not reached).", "",
              "| # | abstraction | description | trajectories required (paper) | "
              "required, learned stop (ours) | rate | required, goal stop (ours) | rate |",
              "|---|---|---|---|---|---|---|---|"]
