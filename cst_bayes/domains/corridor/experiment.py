@@ -14,6 +14,14 @@ than :data:`MIN_SKILL_STEPS` (1 s) is reported in ``segments`` with ``"transient
 removed before merging, like a wait skill: a skill that lasts less than a second has no
 policy worth learning. ``summary.json`` keeps every raw segment, so the count with and
 without this rule is visible.
+
+**Idle segments are wait skills.** Footnote 7's wait skill is one "where the robot did
+nothing". The engine's rule (:mod:`cst_bayes.trees.waits`) reads that from the abstraction's
+state standing still, which misses the operator standing while the door swings clear: the
+door's purple marker moves, so the torso-purple state does (10 of the 13 usable runs of seeds
+0-9 that did not segment into a-f had such a segment between b and c). A segment in which
+every commanded action is zero (:data:`IDLE_ACTION`) is therefore also a wait (``"idle":
+true``, ``"wait": true``) and removed before merging like the engine's waits.
 """
 
 from __future__ import annotations
@@ -25,8 +33,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "run", "segment_and_merge",
-           "skill_letters"]
+import numpy as np
+
+__all__ = ["PAPER_TABLE1", "EXPECTED", "MIN_SKILL_STEPS", "IDLE_ACTION", "is_idle", "run",
+           "segment_and_merge", "skill_letters"]
 
 PAPER_TABLE1 = (
     ("a", "torso-purple", "Drive to door.", 2),
@@ -41,12 +51,25 @@ EXPECTED = tuple(a for _, a, _, _ in PAPER_TABLE1)
 """The six skills' abstractions in order."""
 MIN_SKILL_STEPS = 8
 """Segments shorter than this (1 s at 8 Hz) are transients (see the module docstring)."""
+IDLE_ACTION = 1e-9
+"""A segment in which every commanded action is within this of zero is idle: a wait skill."""
 
 
 def _write(path: Path, data: str | bytes) -> None:
     from cst_bayes.output import atomic_write
 
     atomic_write(path, data)
+
+
+def is_idle(actions: np.ndarray) -> bool:
+    """Whether a segment's commanded actions ``(n, k)`` are all zero: the robot did nothing
+    (footnote 7's wait skill; see the module docstring).
+
+    >>> is_idle(np.zeros((12, 2))), is_idle(np.array([[0.0, 0.0], [3.0, 0.0]]))
+    (True, False)
+    """
+    actions = np.asarray(actions, float)
+    return bool(actions.size and np.all(np.abs(actions) <= IDLE_ACTION))
 
 
 def skill_letters(abstractions: list[str]) -> list[str] | None:
@@ -86,12 +109,15 @@ def segment_and_merge(demos: list, config, progress: Callable[[str], None] | Non
     for demo in demos:
         chain = segment(demo, config, with_merge=True, library=library, model=model)
         raw, kept = [], []
+        actions = demo.states(list(config.action_columns))
         for s in chain.segments:
             transient = s.end - s.start < min_steps
-            wait = bool(is_wait(s, demo, library, merge.wait_tolerance)[0]) and merge.excise_waits
+            idle = is_idle(actions[s.start:s.end])
+            wait = (bool(is_wait(s, demo, library, merge.wait_tolerance)[0]) or idle) \
+                and merge.excise_waits
             raw.append({"start": int(s.start), "end": int(s.end), "abstraction": s.abstraction,
-                        "transient": bool(transient), "wait": wait})
-            if not transient:
+                        "transient": bool(transient), "wait": wait, "idle": idle})
+            if not (transient or (idle and merge.excise_waits)):
                 kept.append(s)
         chain = dataclasses.replace(chain, segments=tuple(kept))
         forest = merge_chain(forest, chain, demo, merge_library, merge_model, merge)
@@ -269,6 +295,12 @@ def run(out: str | Path = "out", n_demos: int = 12, seed: int = 0, render: bool 
                 if skill_letters(by_name[d.name]["kept"])]
         summary["replay"] = demos_needed(good, config, trials=replay_trials, seed=seed,
                                          progress=say)
+        if good:
+            from cst_bayes.domains.corridor.replay import replay_chain
+
+            say(f"replaying the whole chain a-f from {replay_trials} perturbed starts")
+            summary["replay"]["chain"] = replay_chain(good, config, trials=replay_trials,
+                                                      seed=seed, progress=say)
     summary["figures"] = _figures(out, forest, demos, [r.frame for r in usable], rows, config,
                                   render)
     _write(out / "table1.md", _table1(summary))
@@ -289,6 +321,8 @@ def _table1(summary: dict[str, Any]) -> str:
              f"for perceptual data loss (paper: 3 of 12); of the {n} usable, "
              f"{summary['table1_matches']} segment into the six skills a-f (paper: all 9) and "
              f"{summary['merged_into_one_chain']} merge into one chain (paper: 8 of 9).", "",
+             "Rates: at the count that reached 9 of 10, or with every a-f demonstration "
+             "('-': not reached).", "",
              "| # | abstraction | description | trajectories required (paper) | "
              "required, learned stop (ours) | rate | required, goal stop (ours) | rate |",
              "|---|---|---|---|---|---|---|---|"]
@@ -308,6 +342,15 @@ def _table1(summary: dict[str, Any]) -> str:
     lines += ["", "Discarded runs:"]
     lines += [f"- {d['file'] or '(no file)'}: {d['discard_reason']}"
               for d in summary["demonstrations"] if not d["usable"]] or ["- none"]
+    chain = rep.get("chain")
+    if chain:
+        lines += ["", f"Whole chain a-f (the six skills fitted from all {chain['demonstrations']} "
+                  f"a-f demonstrations, each handing over to the next), {chain['trials']} "
+                  "perturbed starts: the panel pressed from "
+                  f"{100 * chain['learned']['rate']:.0f}% with the learned stops (skills "
+                  f"completed per start: {chain['learned']['reached']}) and "
+                  f"{100 * chain['goal']['rate']:.0f}% with the goal stops "
+                  f"({chain['goal']['reached']})."]
     if rep:
         lines += ["", rep.get("note", "")]
     return "\n".join(lines) + "\n"

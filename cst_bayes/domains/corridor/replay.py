@@ -27,10 +27,34 @@ demonstrated.
 
 **Stopping**: two conditions are measured from the same rollouts (:func:`replay_skill`):
 *learned*, when the *next* skill's learned initiation classifier (fitted from the same ``n``
-demonstrations) accepts the state for two consecutive steps (the last skill, f: when the panel
+demonstrations) claims the state for two consecutive steps (the last skill, f: when the panel
 registers the press); and *goal*, the paper's hand-coded stop, as soon as the skill's goal
 holds. Every replay also ends at a timeout (twice the skill's longest demonstrated duration
 plus 2 s). ``demos_needed`` is for the learned stop, ``goal_stop`` for the other.
+
+"Claims" is the *relative* rule (:func:`_hands_over`): the next skill's initiation probability
+exceeds the current skill's own at the state. Why not the classifier's own decision
+(probability above 0.5, ``rule="absolute"``): each classifier is trained with its skill's
+states against every other demonstration state, with balanced class weights, so its 0.5 line
+is placed by how many states of *all* the other skills lie near it, not by where the current
+skill ends; comparing the two skills that meet at the boundary asks the question the stop is
+for (which skill's states does this one resemble more) with no threshold to choose. Measured
+on the seed-0 demonstrations (10 replays per count, n = 1, 2, 3, 5): the turn d, 7, 6, 7, 8
+of 10 with the 0.5 rule and 9, 8, 9, 9 with the relative one; pushing the door b, 9 and 10 of
+10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work (see
+docs/corridor.md: d's classifier reads the yellow marker, which c's policy rarely brings into
+view).
+
+A replay starts with the markers out of view holding the demonstration's values
+(:meth:`~cst_bayes.domains.corridor.sensing.CorridorSensor.remember`): the robot's memory,
+from an unknown marker, so their next measurement restarts the track. (Stored as ordinary
+estimates, the held door value was filtered into the panel's first measurements, giving it
+a bearing 30 degrees off: e's classifier accepted that state 20-25 degrees before the turn was
+done, in every replay of d.)
+
+**Whole chain** (:func:`replay_chain`): the six skills fitted from all the demonstrations
+run in turn from a perturbed start of a, each until its learned stop (or its goal), the next
+starting from wherever it stopped.
 
 **Success** is judged on the ground truth, per skill (:func:`succeeded`): a ends within the
 door-pushing standoff, b has released the door's latch, c ends in the junction before the back
@@ -63,7 +87,7 @@ from cst_bayes.domains.corridor.world import (
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
-           "succeeded", "demos_needed"]
+           "succeeded", "demos_needed", "replay_chain"]
 
 TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
 """Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
@@ -173,12 +197,30 @@ def _start(sim: Corridor, letter: int, frame: pd.DataFrame, row: dict[str, Any],
     sen = sim.sensor
     for colour in COLOURS:
         if not sen.visible[colour]:
-            sen._store(colour, frame[feature_columns(colour)].iloc[t0].to_numpy(float))
+            sen.remember(colour, frame[feature_columns(colour)].iloc[t0].to_numpy(float))
     for _ in range(2):
         sim.step("torso", (0.0, 0.0))
 
 
-def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> tuple[bool, bool]:
+def _hands_over(skill, stop, row: dict[str, float], rule: str) -> bool:
+    """Whether the learned stop accepts this step: ``stop`` (the next skill) claims the state.
+
+    ``"absolute"``: the next skill's initiation classifier puts the state in its set
+    (probability above 0.5); ``"relative"``: its probability exceeds the current skill's own
+    initiation probability at the state.
+    """
+    if rule not in ("absolute", "relative"):
+        raise ValueError(f"rule must be 'absolute' or 'relative', got {rule!r}")
+    nxt = np.array([[row[c] for c in stop.abstraction.columns]])
+    p_next = float(stop.initiation_probability(nxt)[0])
+    if rule == "absolute":
+        return p_next > 0.5
+    cur = np.array([[row[c] for c in skill.abstraction.columns]])
+    return p_next > float(skill.initiation_probability(cur)[0])
+
+
+def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
+                 rule: str = "relative") -> tuple[bool, bool]:
     """Run ``skill``'s policy from the current state, judged with two stopping conditions.
 
     * *learned*: stop when ``stop`` (the next skill's initiation classifier) accepts the state
@@ -208,8 +250,7 @@ def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int) -> tup
                 if sim.done:
                     learned = True
             elif stop is not None:
-                nxt = np.array([[row[c] for c in stop.abstraction.columns]])
-                accepted = accepted + 1 if bool(stop.can_initiate(nxt)[0]) else 0
+                accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
                 if accepted >= 2:
                     learned = succeeded(letter, sim)
         if learned is not None and goal:
@@ -288,10 +329,88 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             f"+-{np.rad2deg(tp[2]):.0f} degrees (torso skills) or +-{hp[0]:.0f} cm and "
             f"+-{np.rad2deg(hp[2]):.0f} degrees (hand skills); policies: the skills' ridge "
             "regressions (5th-order Fourier, lambda by 10-fold CV); stop: the next skill's "
-            "learned initiation classifier (the panel press for f), and beside it the paper's "
+            "learned initiation probability exceeding the current skill's, two steps in a row "
+            "(the panel press for f), and beside it the paper's "
             "hand-coded stop (stop when the skill's goal holds); success judged on the "
             "ground truth (cst_bayes/domains/corridor/replay.py). '-' / None: not reached "
             "with every usable demonstration.")
     return {"demos_needed": needed, "rates": rates, "curve": curve,
             "goal_stop": {"demos_needed": g_needed, "rates": g_rates, "curve": g_curve},
             "note": note, "trials": trials}
+
+
+def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: bool,
+             rule: str = "relative") -> bool:
+    """Run one skill of a chain until it terminates; False if it timed out.
+
+    Terminates as in :func:`replay_skill`: *learned*, when ``stop`` (the next skill's
+    initiation classifier) accepts twice in a row, or for f when the panel registers the
+    press; otherwise (``learned=False``) when the skill's ground-truth goal holds
+    (:func:`succeeded`). While driving the arm is retracted in the background, as the
+    operator's was.
+    """
+    from cst_bayes.domains.red_room.robot import RETRACTED
+
+    mode = "torso" if skill.abstraction.name.startswith("torso") else "hand"
+    cols = list(skill.abstraction.columns)
+    lo, hi = skill.action_range
+    accepted = 0
+    for _ in range(max_steps):
+        row = sim.observe()
+        if letter == "f" and sim.done:
+            return True
+        if not learned and succeeded(letter, sim):
+            return True
+        if learned and stop is not None:
+            accepted = accepted + 1 if _hands_over(skill, stop, row, rule) else 0
+            if accepted >= 2:
+                return True
+        action = np.clip(skill.act(np.array([[row[c] for c in cols]]))[0], lo, hi)
+        sim.step(mode, tuple(float(a) for a in action),
+                 arm_goal=RETRACTED if mode == "torso" else None)
+    return bool(letter == "f" and sim.done)
+
+
+def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
+                 trials: int = 10, seed: int = 0,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Replay the whole chain a-f from perturbed starts, each skill handing over to the next.
+
+    The six skills are fitted from all of ``data``; each trial puts the robot down at a
+    demonstration's start moved by up to :data:`TORSO_PERTURBATION` (the door shut) and runs
+    a, b, ..., f in turn, each until it terminates. Two terminations are measured on separate
+    rollouts from the same starts: the *learned* one (the next skill's initiation classifier;
+    the panel press for f) and the paper's hand-coded *goal* stop (the skill's ground-truth
+    goal). A trial succeeds when the panel registers the press; a skill that does not
+    terminate within twice its longest demonstrated duration plus 2 s ends the trial.
+
+    Returns:
+        ``{"learned": {"rate", "reached"}, "goal": {...}, "trials"}``: ``reached`` counts, per
+        trial, the skills that terminated (6: the panel pressed).
+    """
+    say = progress or (lambda msg: None)
+    library = config.build_library().with_options(order=config.merge_settings.order)
+    skills = [fit_skill(k, data, library, seed=seed) for k in range(len(LETTERS))]
+    longest = [max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
+                   for _, _, r in data) for k in range(len(LETTERS))]
+    out: dict[str, Any] = {"trials": trials, "demonstrations": len(data)}
+    with Corridor(seed=seed) as sim:
+        for kind in ("learned", "goal"):
+            rng = np.random.default_rng([seed, 77])
+            reached = []
+            for _ in range(trials):
+                _, frame, row = data[int(rng.integers(len(data)))]
+                _start(sim, 0, frame, row, rng)
+                done = 0
+                for k, letter in enumerate(LETTERS):
+                    stop = skills[k + 1] if k + 1 < len(skills) else None
+                    if not _execute(sim, skills[k], stop, letter, 2 * longest[k] + 16,
+                                    learned=kind == "learned"):
+                        break
+                    done = k + 1
+                reached.append(done)
+            rate = sum(r == len(LETTERS) for r in reached) / trials
+            out[kind] = {"rate": rate, "reached": reached}
+            say(f"  whole chain, {kind} stop: {rate:.0%} of {trials} starts press the panel; "
+                f"skills completed per start {reached}")
+    return out
