@@ -1,32 +1,40 @@
-"""A learning agent over options and primitive actions (SMDP Q-learning, intra-option updates).
+"""A learning agent over options and primitive actions (SMDP Q(lambda), intra-option Q(lambda)).
 
 One episode is a :func:`jax.lax.while_loop` of primitive steps, pure in its inputs, so that
 :func:`jax.vmap` runs many independent agents (runs) at once. At every decision point the agent
 chooses, epsilon-greedily over linear values ``q_w @ phi(s)``, among the ``A`` primitive actions
-(always available) and the options whose initiation set holds ``s`` (and whose goal does not
-already hold); greedy ties go to the last choice, so an option that can start is tried before a
-primitive action of equal value (with zero-initialised values, the first decision at a state
-starts a skill rather than pushing the ball away from it). Then:
+(always available) and the options whose initiation set holds ``s`` (not gestating, and whose
+goal does not already hold); greedy ties go to the last choice, so an option that can start is
+tried before a primitive action of equal value (with zero-initialised values, the first decision
+at a state starts a skill rather than pushing the ball away from it). Then:
 
-* **Top level: SMDP Q-learning** (Bradtke & Duff 1995; Sutton, Precup & Singh 1999). When the
-  choice ``c`` made at ``s`` ends after ``k`` steps at ``s'`` with discounted reward
-  ``R = sum_i gamma^i r_i``, ``q_w[c] += alpha (R + gamma^k max_{c' available at s'} q(s', c')
-  - q(s, c)) phi(s)`` (the bootstrap is 0 when the task ended); a primitive action is the case
-  ``k = 1``.
-* **Option policies: intra-option Q-learning** (Sutton, Precup & Singh 1998). Every primitive
-  transition ``(s, a, r, s')``, whoever chose ``a``, updates the action value ``Q_o(s, a)`` of
-  every option ``o`` whose initiation set holds ``s`` (and of the executing option), on the
-  option's pseudo-reward ``r + goal_reward [s' in goal(o)]``, bootstrapping ``gamma max_a'
-  Q_o(s', a')`` unless ``s'`` is in the option's goal or the task ended. Intra-option updates of
-  the *top-level* values of options (for every state an option passes through) are not made: the
-  options here are learned while used, so their policies change under the top level, and the
-  top level learns from the options' actual executions only.
+* **Top level: SMDP Q-learning** (Bradtke & Duff 1995; Sutton, Precup & Singh 1999) with
+  Watkins-style eligibility traces over decisions. When the choice ``c`` made at ``s`` ends after
+  ``k`` steps at ``s'`` with discounted reward ``R = sum_i gamma^i r_i``, ``delta = R + gamma^k
+  max_{c' available at s'} q(s', c') - q(s, c)`` (the bootstrap is 0 when the task ended),
+  ``e[c] += phi(s)``, ``q_w += alpha delta e`` (per feature scaled), then ``e *= lambda
+  gamma^k`` if the next choice is greedy, else ``e = 0``. With ``lam = 0`` this is one-step SMDP
+  Q-learning; a primitive action is the case ``k = 1``. The next choice is made right at the
+  decision point, from the just-updated values' state ``s'``.
+* **Option policies: intra-option Q(lambda)** (Sutton, Precup & Singh 1998; Watkins traces).
+  Every primitive transition ``(s, a, r, s')``, whoever chose ``a``, updates the action values
+  ``Q_o`` of every option ``o`` whose initiation set holds ``s`` (or that is gestating, or
+  executing), on the option's pseudo-reward ``r + goal_reward [s' in goal(o)]``, bootstrapping
+  ``gamma max_a' Q_o(s', a')`` unless ``s'`` is in the option's goal or the task ended. Option
+  ``o``'s trace decays by ``gamma option_lam`` when ``a`` is ``o``'s greedy action at ``s`` and
+  is cut otherwise (Watkins: off-policy, the trace follows only ``o``'s own greedy choices), and
+  also outside ``o``'s domain and at ``o``'s goal. ``option_lam = 0`` is one-step intra-option
+  Q-learning. Intra-option updates of the *top-level* values of options are not made: the
+  options here are learned while used, so the top level learns from their actual executions.
 * **Termination and negatives**: an option stops in its goal, at the task's end, or after
   ``budget`` steps; a timed-out option's start state becomes a new negative example of its
   initiation set (:func:`~cst_bayes.options.option.add_negative`), as in skill chaining.
 
 Each gradient step uses ``alpha * rate_scale`` per feature (``1 / ||c||`` for the Fourier basis,
 :func:`~cst_bayes.options.fourier.rate_scale`; ones for a tabular basis).
+
+With ``record=True`` the episode also returns the visited observations (``task.observe``) for
+the caller's between-episode learning (skill chaining's initiation classifiers).
 """
 
 from __future__ import annotations
@@ -51,12 +59,15 @@ class Task(NamedTuple):
         step: ``(env_state, action, key) -> (env_state, reward, done)``.
         features: ``env_state -> phi`` ``(F,)``.
         num_actions: ``A``.
+        observe: ``env_state -> (d,)`` the state as a vector, recorded with ``record=True``
+            (None: the features).
     """
 
     reset: Callable[[Any], Any]
     step: Callable[[Any, Any, Any], tuple[Any, Any, Any]]
     features: Callable[[Any], jax.Array]
     num_actions: int
+    observe: Callable[[Any], jax.Array] | None = None
 
 
 class AgentConfig(NamedTuple):
@@ -72,6 +83,8 @@ class AgentConfig(NamedTuple):
         max_steps: the episode's step cap.
         goal_reward: an option's pseudo-reward on reaching its goal.
         negative_rate: step size of an initiation-set update on a new negative.
+        lam: the top level's trace decay (0: one-step SMDP Q-learning).
+        option_lam: the option policies' trace decay (0: one-step intra-option Q-learning).
     """
 
     alpha: float = 0.001
@@ -83,6 +96,8 @@ class AgentConfig(NamedTuple):
     max_steps: int = 2000
     goal_reward: float = 10_000.0
     negative_rate: float = 0.1
+    lam: float = 0.0
+    option_lam: float = 0.0
 
 
 class Agent(NamedTuple):
@@ -101,13 +116,15 @@ class Agent(NamedTuple):
 
 class EpisodeResult(NamedTuple):
     """One episode's outcome: the updated agent, the return, the steps taken, whether the task
-    ended (not the step cap), and the options executed."""
+    ended (not the step cap), the options executed, and (``record=True``) the observations
+    ``(max_steps + 1, d)`` visited (rows past ``steps`` repeat the last)."""
 
     agent: Agent
     ret: jax.Array
     steps: jax.Array
     done: jax.Array
     option_calls: jax.Array
+    path: jax.Array | None = None
 
 
 def make_agent(options: OptionSet, num_actions: int, scale, q_w=None) -> Agent:
@@ -131,18 +148,22 @@ def egreedy(values, mask, epsilon, key, last: bool = False):
 def available(opts: OptionSet, phi, num_actions: int):
     """``(A + n_opt,)`` bool: primitive actions, and options that can start at ``phi`` and are not
     already at their goal."""
-    ok = can_initiate(opts, phi) & ~in_goal(opts, phi, jnp.asarray(False))
+    ok = can_initiate(opts, phi) & ~opts.gestating & ~in_goal(opts, phi, jnp.asarray(False))
     return jnp.concatenate([jnp.ones(num_actions, bool), ok])
 
 
-def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
-    """One learning episode (pure; vmap it over agents and keys)."""
+def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = False
+            ) -> EpisodeResult:
+    """One learning episode (pure; vmap it over agents and keys; ``record`` is static)."""
     A = task.num_actions
     n_opt = agent.options.init_w.shape[0]
-    key, k0 = jax.random.split(key)
+    key, k0, kc = jax.random.split(key, 3)
     env = task.reset(k0)
     phi_init = task.features(env)
     dt = phi_init.dtype
+    observe = task.observe or task.features
+    choice0 = egreedy(agent.q_w @ phi_init, available(agent.options, phi_init, A), cfg.epsilon,
+                      kc, last=True)
 
     def cond(c):
         return ~c["done"] & (c["t"] < cfg.max_steps)
@@ -152,13 +173,7 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         opts = ag.options
         key, kc, ka, ks = jax.random.split(c["key"], 4)
         phi = task.features(c["env"])
-        need = c["choice"] < 0
-        new_choice = egreedy(ag.q_w @ phi, available(opts, phi, A), cfg.epsilon, kc, last=True)
-        choice = jnp.where(need, new_choice, c["choice"])
-        phi0 = jnp.where(need, phi, c["phi0"])
-        R = jnp.where(need, 0.0, c["R"])
-        k = jnp.where(need, 0, c["k"])
-        disc = jnp.where(need, 1.0, c["disc"])
+        choice = c["choice"]
         is_opt = choice >= A
         o = jnp.clip(choice - A, 0, max(n_opt - 1, 0))
         if n_opt > 0:
@@ -169,20 +184,25 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         env2, r, done2 = task.step(c["env"], a, ks)
         r = jnp.asarray(r, dt)
         phi2 = task.features(env2)
-        R = R + disc * r
-        disc = disc * cfg.gamma
-        k = k + 1
+        R = c["R"] + c["disc"] * r
+        disc = c["disc"] * cfg.gamma
+        k = c["k"] + 1
+        e_opt = c["e_opt"]
         if n_opt > 0:
-            # intra-option Q-learning of every option whose initiation set holds s
+            # intra-option Q(lambda) of every option whose domain holds s
+            q_now = opts.policy_w @ phi                       # (n_opt, A)
+            mask = can_initiate(opts, phi) | opts.gestating | (is_opt & (jnp.arange(n_opt) == o))
+            greedy = q_now[:, a] >= jnp.max(q_now, axis=1)
+            keep = jnp.where(mask & greedy, cfg.gamma * cfg.option_lam, 0.0)
+            e_opt = e_opt * keep[:, None, None]
+            e_opt = e_opt.at[:, a, :].add(jnp.where(mask, 1.0, 0.0)[:, None] * phi[None, :])
             goal2 = in_goal(opts, phi2, done2)
             r_o = r + jnp.where(goal2, cfg.goal_reward, 0.0)
             nxt = jnp.max(opts.policy_w @ phi2, axis=1)
             target = r_o + jnp.where(goal2 | done2, 0.0, cfg.gamma * nxt)
-            pred = opts.policy_w[:, a, :] @ phi
-            mask = can_initiate(opts, phi) | (is_opt & (jnp.arange(n_opt) == o))
-            delta = jnp.where(mask, target - pred, 0.0)
-            pw = opts.policy_w.at[:, a, :].add(
-                cfg.option_alpha * delta[:, None] * (ag.scale * phi)[None, :])
+            delta = jnp.where(mask, target - q_now[:, a], 0.0)
+            pw = opts.policy_w + cfg.option_alpha * delta[:, None, None] * e_opt * ag.scale
+            e_opt = jnp.where((goal2 | done2)[:, None, None], 0.0, e_opt)
             opts = opts._replace(policy_w=pw)
             opt_goal = goal2[o]
         else:
@@ -191,19 +211,45 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key) -> EpisodeResult:
         timeout = is_opt & (k >= cfg.budget) & ~opt_goal & ~done2
         term = ~is_opt | opt_goal | done2 | timeout | (t >= cfg.max_steps)
         if n_opt > 0:
-            opts = add_negative(opts, o, phi0, cfg.negative_rate, timeout)
-        boot = jnp.max(jnp.where(available(opts, phi2, A), ag.q_w @ phi2, -jnp.inf))
+            opts = add_negative(opts, o, c["phi0"], cfg.negative_rate, timeout)
+        # SMDP Q(lambda) at the top level, when the choice ends
+        avail2 = available(opts, phi2, A)
+        boot = jnp.max(jnp.where(avail2, ag.q_w @ phi2, -jnp.inf))
         target = R + disc * jnp.where(done2, 0.0, boot)
-        d = target - ag.q_w[choice] @ phi0
-        q_w = jnp.where(term, ag.q_w.at[choice].add(cfg.alpha * d * ag.scale * phi0), ag.q_w)
-        return {"env": env2, "done": done2, "t": t, "agent": Agent(q_w, opts, ag.scale),
-                "choice": jnp.where(term, -1, choice), "phi0": phi0, "R": R, "k": k,
-                "disc": disc, "key": key, "ret": c["ret"] + r,
-                "calls": c["calls"] + (need & is_opt)}
+        d = target - ag.q_w[choice] @ c["phi0"]
+        e_top = c["e_top"].at[choice].add(c["phi0"])
+        q_w = jnp.where(term, ag.q_w + cfg.alpha * d * e_top * ag.scale, ag.q_w)
+        # the next choice, from the updated values; the trace survives a greedy one only
+        q2 = jnp.where(avail2, q_w @ phi2, -jnp.inf)
+        nc = egreedy(q2, avail2, cfg.epsilon, kc, last=True)
+        e_next = e_top * jnp.where(q2[nc] >= jnp.max(q2), cfg.lam * disc, 0.0)
+        e_top = jnp.where(term, e_next, c["e_top"])
+        out = {"env": env2, "done": done2, "t": t, "agent": Agent(q_w, opts, ag.scale),
+               "choice": jnp.where(term, nc, choice),
+               "phi0": jnp.where(term, phi2, c["phi0"]),
+               "R": jnp.where(term, 0.0, R), "k": jnp.where(term, 0, k),
+               "disc": jnp.where(term, 1.0, disc), "key": key, "ret": c["ret"] + r,
+               "calls": c["calls"] + (term & (nc >= A) & ~done2 & (t < cfg.max_steps)),
+               "e_top": e_top, "e_opt": e_opt}
+        if record:
+            out["path"] = jax.lax.dynamic_update_slice(
+                c["path"], jnp.broadcast_to(observe(env2), (1,) + c["path"].shape[1:]),
+                (t, 0))
+        return out
 
     init = {"env": env, "done": jnp.asarray(False), "t": jnp.asarray(0), "agent": agent,
-            "choice": jnp.asarray(-1), "phi0": jnp.zeros_like(phi_init),
+            "choice": choice0, "phi0": phi_init,
             "R": jnp.asarray(0.0, dt), "k": jnp.asarray(0), "disc": jnp.asarray(1.0, dt),
-            "key": key, "ret": jnp.asarray(0.0, dt), "calls": jnp.asarray(0)}
+            "key": key, "ret": jnp.asarray(0.0, dt), "calls": (choice0 >= A).astype(jnp.int32),
+            "e_top": jnp.zeros_like(agent.q_w), "e_opt": jnp.zeros_like(agent.options.policy_w)}
+    if record:
+        o0 = observe(env)
+        init["path"] = jnp.broadcast_to(o0, (cfg.max_steps + 1,) + o0.shape)
     out = jax.lax.while_loop(cond, body, init)
-    return EpisodeResult(out["agent"], out["ret"], out["t"], out["done"], out["calls"])
+    path = None
+    if record:
+        # rows past the episode's end repeat its last observation
+        last = out["path"][out["t"]]
+        rows = jnp.arange(cfg.max_steps + 1)[:, None] > out["t"]
+        path = jnp.where(rows, last[None, :], out["path"])
+    return EpisodeResult(out["agent"], out["ret"], out["t"], out["done"], out["calls"], path)

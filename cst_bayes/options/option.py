@@ -34,16 +34,21 @@ class OptionSet(NamedTuple):
         parent: ``(n_opt,)`` int: the option whose initiation set is this one's goal, -1 for a root
             (whose goal is the task's goal).
         policy_w: ``(n_opt, A, F)`` the policies' action-value weights.
+        gestating: ``(n_opt,)`` bool: an option in its gestation period (skill chaining,
+            Konidaris & Barto 2009b) cannot be chosen yet, but its policy learns, intra-option,
+            from every transition (its initiation set is not known yet). False for given skills.
     """
 
     init_w: jax.Array
     init_b: jax.Array
     parent: jax.Array
     policy_w: jax.Array
+    gestating: jax.Array
 
 
-def make_options(init_w, init_b, parent, num_actions: int, policy_w=None) -> OptionSet:
-    """An :class:`OptionSet` (policies zero unless given); checks the shapes.
+def make_options(init_w, init_b, parent, num_actions: int, policy_w=None,
+                 gestating=None) -> OptionSet:
+    """An :class:`OptionSet` (policies zero, none gestating, unless given); checks the shapes.
 
     Raises:
         ValueError: inconsistent shapes, or a parent index out of range or equal to the option.
@@ -60,7 +65,10 @@ def make_options(init_w, init_b, parent, num_actions: int, policy_w=None) -> Opt
     if policy_w.shape != (n_opt, num_actions, F):
         raise ValueError(f"policy_w must have shape {(n_opt, num_actions, F)}, got "
                          f"{policy_w.shape}")
-    return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w)
+    gest = np.zeros(n_opt, bool) if gestating is None else np.asarray(gestating, bool)
+    if gest.shape != (n_opt,):
+        raise ValueError(f"gestating must have shape {(n_opt,)}, got {gest.shape}")
+    return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w, jnp.asarray(gest))
 
 
 def initiation_probability(opts: OptionSet, phi) -> jax.Array:

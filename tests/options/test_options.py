@@ -74,7 +74,7 @@ def test_smdp_and_intra_option_values_converge_to_the_exact_optimum():
     agent = make_agent(options_for_corridor(), 2, jnp.ones(N))
     run = jax.jit(lambda ag, k: episode(task, cfg, ag, k))
     key = jax.random.PRNGKey(0)
-    for _ in range(400):
+    for _ in range(800):
         key, k = jax.random.split(key)
         res = run(agent, k)
         agent = res.agent

@@ -78,15 +78,15 @@ def scale_state(s):
     return jnp.clip((s - lo) / (hi - lo), 0.0, 1.0)
 
 
-def pinball_task(pinball_map) -> tuple[Task, np.ndarray]:
-    """The learning task over a map, and the basis's coefficients."""
+def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
+    """The learning task over a map, and the basis's coefficients (Fourier order ``order``)."""
     from cst_bayes.domains.pinball.sim import step
 
     with jax.enable_x64(True):
         m = jax.tree.map(jnp.asarray, pinball_map.arrays())
         starts = jnp.asarray(np.asarray(pinball_map.starts, float))
     sd = int(pinball_map.step_duration)
-    C = coefficients(4, ORDER)
+    C = coefficients(4, order)
 
     def reset(key):
         i = jax.random.randint(key, (), 0, starts.shape[0])
@@ -99,7 +99,7 @@ def pinball_task(pinball_map) -> tuple[Task, np.ndarray]:
     def feats(env):
         return features(scale_state(env[0]), C)
 
-    return Task(reset, env_step, feats, int(pinball_map.num_actions)), C
+    return Task(reset, env_step, feats, int(pinball_map.num_actions), lambda env: env[0]), C
 
 
 def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
