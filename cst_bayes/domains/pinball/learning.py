@@ -49,6 +49,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
+from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options import replay as replay_options
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 
@@ -66,7 +67,7 @@ AGENT = AgentConfig(alpha=0.01, option_alpha=0.01, gamma=1.0, epsilon=0.01,
 REPLAY_PASSES = 10
 """Section 5.2: "10 episodes of experience replay"."""
 
-AGENTS = ("cst", "flat")
+AGENTS = ("cst", "skill_chaining", "pre_learned", "flat")
 
 
 def scale_state(s):
@@ -191,16 +192,87 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
     return opts
 
 
+CHAIN = ChainConfig(max_options=8, gestation=10, window=100, max_negatives=200)
+"""Skill chaining's settings (:mod:`cst_bayes.options.chaining`; module docstring)."""
+
+
+def _stack(sets):
+    return jax.tree.map(lambda *x: jnp.stack(x), *sets)
+
+
+def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None):
+    """``episodes`` vmapped episodes of ``runs`` agents; ``after(agent, res) -> agent`` runs
+    between episodes (skill chaining's bookkeeping; it gets the recorded paths)."""
+    run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k, record=after is not None)))
+    key = jax.random.PRNGKey(seed)
+    rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
+    for e in range(episodes):
+        keys = jax.random.split(jax.random.fold_in(key, e), runs)
+        res = run(agent, keys)
+        agent = res.agent
+        rets[:, e] = np.asarray(res.ret)
+        steps[:, e] = np.asarray(res.steps)
+        if after is not None:
+            agent = after(agent, res)
+        if progress is not None:
+            progress(name, e + 1, episodes)
+    return agent, rets, steps
+
+
+def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
+    """The between-episode update of skill-chaining agents (one :class:`ChainState` a run)."""
+
+    def featurize(x):
+        return _phi(x, C)
+
+    def after(agent, res):
+        opts = agent.options
+        W, b = np.array(opts.init_w), np.array(opts.init_b)
+        paths, steps, done = np.asarray(res.path), np.asarray(res.steps), np.asarray(res.done)
+        for r, st in enumerate(states):
+            chain_update(st, paths[r], int(steps[r]), bool(done[r]), featurize, starts, chain,
+                         W[r], b[r])
+        new = opts._replace(init_w=jnp.asarray(np.stack([s.init_w for s in states])),
+                            init_b=jnp.asarray(np.stack([s.init_b for s in states])),
+                            parent=jnp.asarray(np.stack([s.parent for s in states])),
+                            gestating=jnp.asarray(np.stack([s.gestating for s in states])))
+        return agent._replace(options=new)
+
+    return after
+
+
 def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict[str, Any]]],
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
           progress: Callable[[str, int, int], None] | None = None,
-          replay_alpha: float | None = None) -> dict[str, Any]:
+          replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
+          pretrain: int | None = None) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
-    "seconds": {name: s}}``. CST run ``r`` uses tree ``r % len(trees)``; runs are vmapped."""
+    "seconds": {name: s}, "chains": {...}}``; runs are vmapped.
+
+    CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r`` is given the skills
+    that skill-chaining run ``r`` learned in ``pretrain`` episodes (default ``episodes``; the
+    paper: 250) without its top-level values; when ``skill_chaining`` is also asked for and
+    ``pretrain == episodes``, that same run's skills are used (no second pre-training).
+    """
     task, C = pinball_task(pinball_map)
     scale = rate_scale(C)
     A = task.num_actions
-    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}}
+    F = len(C)
+    starts = np.array([[x, y, 0.0, 0.0] for x, y in pinball_map.starts])
+    pretrain = episodes if pretrain is None else int(pretrain)
+    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}, "chains": {}}
+    chained: dict[str, Any] = {}
+
+    def skill_chaining(n_ep, name, prog):
+        states = [ChainState.start(chain.max_options, F) for _ in range(runs)]
+        one = make_options(jnp.zeros((chain.max_options, F)),
+                           jnp.full(chain.max_options, NEVER), np.full(chain.max_options, -1),
+                           A, gestating=states[0].gestating)
+        agent = jax.vmap(lambda o: make_agent(o, A, scale))(_stack([one] * runs))
+        agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
+                                       after=_chainer(C, starts, chain, states))
+        return agent, rets, steps, states
+
     for name in agents:
         t0 = time.perf_counter()
         with jax.enable_x64(True):
@@ -208,25 +280,32 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 pad = max(len(t) for t in trees)
                 sets = [cst_options(t, C, A, cfg, pad_to=pad, replay_alpha=replay_alpha)
                         for t in trees]
-                per_run = [sets[r % len(sets)] for r in range(runs)]
-                opts = jax.tree.map(lambda *x: jnp.stack(x), *per_run)
+                opts = _stack([sets[r % len(sets)] for r in range(runs)])
             elif name == "flat":
-                one = make_options(jnp.zeros((0, len(C))), jnp.zeros(0), np.zeros(0, int), A)
-                opts = jax.tree.map(lambda x: jnp.stack([x] * runs), one)
+                one = make_options(jnp.zeros((0, F)), jnp.zeros(0), np.zeros(0, int), A)
+                opts = _stack([one] * runs)
+            elif name == "skill_chaining":
+                agent, rets, steps, states = skill_chaining(episodes, name, progress)
+                chained[name] = (episodes, agent, states)
+                out["returns"][name], out["steps"][name] = rets, steps
+                out["chains"][name] = [int(s.learned().sum()) for s in states]
+                out["seconds"][name] = time.perf_counter() - t0
+                continue
+            elif name == "pre_learned":
+                if "skill_chaining" in chained and chained["skill_chaining"][0] == pretrain:
+                    _, sc_agent, states = chained["skill_chaining"]
+                else:
+                    sc_agent, _, _, states = skill_chaining(pretrain, "pre-training", progress)
+                learned = np.stack([s.learned() for s in states])
+                o = sc_agent.options
+                opts = o._replace(
+                    init_b=jnp.where(jnp.asarray(learned), o.init_b, NEVER),
+                    gestating=jnp.zeros_like(o.gestating))
+                out["chains"][name] = [int(x) for x in learned.sum(axis=1)]
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
             agent = jax.vmap(lambda o: make_agent(o, A, scale))(opts)
-            run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
-            key = jax.random.PRNGKey(seed)
-            rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
-            for e in range(episodes):
-                keys = jax.random.split(jax.random.fold_in(key, e), runs)
-                res = run(agent, keys)
-                agent = res.agent
-                rets[:, e] = np.asarray(res.ret)
-                steps[:, e] = np.asarray(res.steps)
-                if progress is not None:
-                    progress(name, e + 1, episodes)
+            _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress)
         out["returns"][name] = rets
         out["steps"][name] = steps
         out["seconds"][name] = time.perf_counter() - t0
