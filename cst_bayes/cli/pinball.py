@@ -46,6 +46,12 @@ def _learn(args: argparse.Namespace) -> int:
     from cst_bayes.domains.pinball.figure11 import run
 
     agents = [a.strip() for a in args.agents.split(",") if a.strip()]
+    if args.paper:
+        # Section 5.3: 100 runs (20 per each of the 5 trees), 150 episodes, skills of 250
+        # skill-chaining episodes for the pre-learned agents
+        args.runs, args.episodes, args.pretrain = 100, 150, 250
+        if args.trees is None:
+            args.pairs = 5
     bars: dict[str, object] = {}
 
     def progress(agent: str, e: int, n: int) -> None:
@@ -66,7 +72,7 @@ def _learn(args: argparse.Namespace) -> int:
 
     summary = run(args.out, runs=args.runs, episodes=args.episodes, agents=agents,
                   seed=args.seed, trees=args.trees, pairs=args.pairs, max_steps=args.max_steps,
-                  progress=progress, say=say)
+                  pretrain=args.pretrain, progress=progress, say=say)
     if not args.quiet:
         for a in agents:
             vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
@@ -112,15 +118,25 @@ def register(subparsers) -> None:
         "learn", help="learning curves of agents given skill-tree options (cf. Figure 11)",
         description="Turn each pair's skill tree into options (initiation sets from the "
                     "demonstrations, policies initialised by 10 episodes of experience "
-                    "replay) and learn the task with them (SMDP Q-learning over options and "
-                    "primitive actions), against a flat agent; write summary.json, curves.csv "
-                    "and figure11.png into --out. The trees come from --trees (a `cst-bayes "
-                    "pinball trees` folder) or are built first (--pairs pairs, into "
-                    "OUT/trees). The defaults are the small CI setting.")
+                    "replay) and learn the task with them (SMDP Q(lambda) over options and "
+                    "primitive actions), against skill chaining from scratch and agents given "
+                    "the skills skill chaining learned in --pretrain episodes; write "
+                    "summary.json, curves.csv and figure11.png into --out. The trees come "
+                    "from --trees (a `cst-bayes pinball trees` folder) or are built first "
+                    "(--pairs pairs, into OUT/trees). The defaults are the small CI setting; "
+                    "--paper is Section 5.3's 100 runs x 150 episodes, 5 trees, 250 "
+                    "pre-training episodes.")
     ln.add_argument("--runs", type=int, default=10, help="runs per agent (default 10)")
-    ln.add_argument("--episodes", type=int, default=30, help="episodes per run (default 30)")
-    ln.add_argument("--agents", default="cst,flat",
-                    help="comma-separated agents from cst, flat (default cst,flat)")
+    ln.add_argument("--episodes", type=int, default=40, help="episodes per run (default 40)")
+    ln.add_argument("--agents", default="cst,skill_chaining,pre_learned",
+                    help="comma-separated agents from cst, skill_chaining, pre_learned, flat "
+                         "(default cst,skill_chaining,pre_learned)")
+    ln.add_argument("--pretrain", type=int, default=None,
+                    help="skill-chaining episodes whose skills the pre_learned agents get "
+                         "(default --episodes; the paper: 250)")
+    ln.add_argument("--paper", action="store_true",
+                    help="the paper's setting: 100 runs x 150 episodes, --pretrain 250, "
+                         "5 pairs' trees (overrides --runs, --episodes, --pretrain)")
     ln.add_argument("--seed", type=int, default=0, help="seed of the runs (and of built trees)")
     ln.add_argument("--trees", default=None, help="a `cst-bayes pinball trees` output folder")
     ln.add_argument("--pairs", type=int, default=1,

@@ -85,6 +85,8 @@ class AgentConfig(NamedTuple):
         negative_rate: step size of an initiation-set update on a new negative.
         lam: the top level's trace decay (0: one-step SMDP Q-learning).
         option_lam: the option policies' trace decay (0: one-step intra-option Q-learning).
+        intra_option: update every option whose initiation set holds ``s`` (True), or only the
+            executing one (False; gestating options learn everywhere either way).
     """
 
     alpha: float = 0.001
@@ -98,6 +100,7 @@ class AgentConfig(NamedTuple):
     negative_rate: float = 0.1
     lam: float = 0.0
     option_lam: float = 0.0
+    intra_option: bool = True
 
 
 class Agent(NamedTuple):
@@ -191,7 +194,9 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         if n_opt > 0:
             # intra-option Q(lambda) of every option whose domain holds s
             q_now = opts.policy_w @ phi                       # (n_opt, A)
-            mask = can_initiate(opts, phi) | opts.gestating | (is_opt & (jnp.arange(n_opt) == o))
+            executing = is_opt & (jnp.arange(n_opt) == o)
+            domain = can_initiate(opts, phi) if cfg.intra_option else jnp.zeros(n_opt, bool)
+            mask = domain | opts.gestating | executing
             greedy = q_now[:, a] >= jnp.max(q_now, axis=1)
             keep = jnp.where(mask & greedy, cfg.gamma * cfg.option_lam, 0.0)
             e_opt = e_opt * keep[:, None, None]

@@ -117,7 +117,8 @@ def chain_update(st: ChainState, path: np.ndarray, steps: int, done: bool,
         path: ``(max_steps + 1, d)`` observations of the episode.
         steps: its length.
         done: whether it reached the task's goal.
-        featurize: ``(n, d) -> (n, F)`` the features the classifiers read.
+        featurize: ``(n, d) -> (n, F)`` the features the classifiers read (called on the whole
+            path and on ``starts``: two fixed shapes).
         starts: ``(S, d)`` the task's start observations (the chain is complete when a learned
             initiation set holds all of them).
         cfg: the settings.
@@ -130,7 +131,7 @@ def chain_update(st: ChainState, path: np.ndarray, steps: int, done: bool,
         learned = st.learned()
         st.init_w[learned] = current_w[learned]
         st.init_b[learned] = current_b[learned]
-    phi = featurize(path[: steps + 1])
+    phi = featurize(path)[: steps + 1]  # the whole (fixed-shape) path: one compiled featurizer
     for i in range(st.created):
         if not st.gestating[i]:
             continue

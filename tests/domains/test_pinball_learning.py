@@ -101,7 +101,7 @@ def test_bad_agents_are_rejected_before_anything_runs(tmp_path):
     from cst_bayes.errors import ConfigError
 
     with pytest.raises(ConfigError, match="--agents"):
-        run(tmp_path, agents=("cst", "skill_chaining"), trees=TREES)
+        run(tmp_path, agents=("cst", "options_from_nowhere"), trees=TREES)
     with pytest.raises(ConfigError, match="tree"):
         run(tmp_path, trees=tmp_path)
     assert not any(tmp_path.iterdir())
@@ -112,7 +112,8 @@ def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
 
     assert cli.main(["pinball", "learn", "--help"]) == 0
     text = capsys.readouterr().out
-    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet"):
+    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet",
+                   "--paper", "--pretrain"):
         assert option in text
     out = tmp_path / "o"
     assert cli.main(["pinball", "learn", "--runs", "0", "--trees", str(TREES), "--out",

@@ -5,7 +5,8 @@
 
 * ``summary.json``: ``{"runs", "episodes", "agents", "curves": {agent: [mean return per
   episode]}, "ci95": {agent: [half-width]}, "at": {agent: {episode: mean}}, "steps": {agent:
-  [mean steps per episode]}, "trees", "settings", "seconds"}``;
+  [mean steps per episode]}, "trees", "chains": {agent: [learned skills per run]},
+  "settings", "seconds"}``;
 * ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps``;
 * ``figure11.png``: the mean curves with their 95% bands.
 
@@ -78,7 +79,8 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = {"cst": "CST", "flat": "Flat (no options)"}
+    labels = {"cst": "CST", "skill_chaining": "Skill chaining",
+              "pre_learned": "Pre-learned skills", "flat": "Flat (no options)"}
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for name, mean in curves.items():
         x = np.arange(1, len(mean) + 1)
@@ -94,9 +96,10 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     return buf.getvalue()
 
 
-def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[str] = ("cst",
-        "flat"), seed: int = 0, trees: str | Path | None = None, pairs: int = 1,
-        max_steps: int | None = None,
+def run(out: str | Path, runs: int = 10, episodes: int = 40,
+        agents: Sequence[str] = ("cst", "skill_chaining", "pre_learned"), seed: int = 0,
+        trees: str | Path | None = None, pairs: int = 1, max_steps: int | None = None,
+        pretrain: int | None = None,
         progress: Callable[[str, int, int], None] | None = None,
         say: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the learning experiment and write its outputs into ``out``.
@@ -111,11 +114,13 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[st
             into ``out/trees`` first (:func:`~.experiment.run`).
         pairs: pairs to build when ``trees`` is None.
         max_steps: the episode cap (default :data:`~.learning.AGENT`'s).
+        pretrain: skill-chaining episodes whose skills the pre-learned agents get (default
+            ``episodes``; the paper: 250).
         progress: ``(agent, episode, episodes)`` after each episode.
         say: one line per stage.
     """
     from cst_bayes.domains.pinball.experiment import MAP
-    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, learn
+    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
     from cst_bayes.domains.pinball.maps import load_map
     from cst_bayes.domains.pinball.sim import Pinball
     from cst_bayes.errors import ConfigError
@@ -126,6 +131,8 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[st
         raise ConfigError(f"--agents: unknown {bad or 'none given'}; choose from {list(AGENTS)}")
     if runs < 1 or episodes < 1:
         raise ConfigError(f"--runs and --episodes must be >= 1, got {runs} and {episodes}")
+    if pretrain is not None and pretrain < 1:
+        raise ConfigError(f"--pretrain must be >= 1 episode, got {pretrain}")
     cfg = AGENT if max_steps is None else AGENT._replace(max_steps=int(max_steps))
     if cfg.max_steps < 1:
         raise ConfigError(f"--max-steps must be >= 1, got {cfg.max_steps}")
@@ -142,7 +149,8 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[st
         run_trees(trees, pairs=pairs, seed=seed, progress=say, figures=False)
     skill_trees = load_trees(trees, sim)
     tell(f"{len(skill_trees)} tree(s): {[len(t) for t in skill_trees]} skills")
-    res = learn(agents, runs, episodes, skill_trees, m, seed=seed, cfg=cfg, progress=progress)
+    res = learn(agents, runs, episodes, skill_trees, m, seed=seed, cfg=cfg, progress=progress,
+                pretrain=pretrain)
     curves = {a: res["returns"][a].mean(axis=0) for a in agents}
     bands = {a: ci95(res["returns"][a]) for a in agents}
     at = {a: {str(e): round(float(curves[a][e - 1]), 1) for e in REPORT_EPISODES
@@ -154,7 +162,10 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30, agents: Sequence[st
         "at": at,
         "steps": {a: [round(float(v), 1) for v in res["steps"][a].mean(axis=0)] for a in agents},
         "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees]},
-        "settings": {**cfg._asdict(), "seed": seed, "map": MAP},
+        "chains": res["chains"],
+        "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
+                     "pretrain": episodes if pretrain is None else pretrain,
+                     "seed": seed, "map": MAP},
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},
                     "total": round(time.perf_counter() - t0, 1)},
     }

@@ -53,16 +53,20 @@ from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_upd
 from cst_bayes.options import replay as replay_options
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 
-__all__ = ["ORDER", "AGENT", "REPLAY_PASSES", "pinball_task", "scale_state", "skill_data",
+__all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
+           "scale_state", "skill_data",
            "cst_options", "learn", "AGENTS"]
 
 ORDER = 3
 """Fourier order of every linear function here (the merge basis, 256 functions)."""
 
-AGENT = AgentConfig(alpha=0.01, option_alpha=0.01, gamma=1.0, epsilon=0.01,
+AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     option_epsilon=0.01, budget=100, max_steps=2000, goal_reward=10_000.0,
-                    negative_rate=0.5)
+                    negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True)
 """The learners' settings (module docstring)."""
+
+REPLAY_ALPHA = 0.01
+"""Learning rate of the 10 replay episodes (module docstring)."""
 
 REPLAY_PASSES = 10
 """Section 5.2: "10 episodes of experience replay"."""
@@ -157,7 +161,7 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
     """The option set of one tree: initiation sets fitted on the demonstration data, policies
     initialised by ``passes`` replay episodes; padded with never-available options to
     ``pad_to`` (so trees of different sizes batch together). The replay's learning rate is
-    ``replay_alpha`` (default: the online ``cfg.option_alpha``)."""
+    ``replay_alpha`` (default :data:`REPLAY_ALPHA`)."""
     from cst_bayes.trees.skill import fit_initiation
 
     ids = [s["id"] for s in skills]
@@ -186,7 +190,7 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
                 goal=jnp.asarray(tr["done"] if is_root else tr["end"]),
                 done=jnp.asarray(tr["done"])))
         tr_all = Transitions(*[jnp.concatenate(x) for x in zip(*parts, strict=True)])
-        rate = cfg.option_alpha if replay_alpha is None else replay_alpha
+        rate = REPLAY_ALPHA if replay_alpha is None else replay_alpha
         opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), rate,
                               cfg.gamma, cfg.goal_reward, passes)
     return opts
@@ -222,8 +226,11 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
 def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
     """The between-episode update of skill-chaining agents (one :class:`ChainState` a run)."""
 
+    f = jax.jit(jax.vmap(lambda s: features(scale_state(s), C)))
+
     def featurize(x):
-        return _phi(x, C)
+        with jax.enable_x64(True):
+            return np.asarray(f(jnp.asarray(x, float)))
 
     def after(agent, res):
         opts = agent.options
@@ -247,7 +254,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
           pretrain: int | None = None) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
-    "seconds": {name: s}, "chains": {...}}``; runs are vmapped.
+    "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
+    {"skill_chaining": [ChainState per run]}}``; runs are vmapped.
 
     CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r`` is given the skills
     that skill-chaining run ``r`` learned in ``pretrain`` episodes (default ``episodes``; the
@@ -289,6 +297,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 chained[name] = (episodes, agent, states)
                 out["returns"][name], out["steps"][name] = rets, steps
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
+                out.setdefault("chain_states", {})[name] = states
                 out["seconds"][name] = time.perf_counter() - t0
                 continue
             elif name == "pre_learned":

@@ -1,0 +1,66 @@
+"""Skill chaining builds a chain back from the goal (Konidaris & Barto 2009b) on an easy map."""
+
+from __future__ import annotations
+
+from importlib import resources
+
+import numpy as np
+import pytest
+
+from cst_bayes.options.chaining import ChainConfig, ChainState, goal_entry
+
+
+def test_goal_entry_is_the_first_step_inside_the_parents_set():
+    W = np.array([[1.0, 0.0], [0.0, 0.0]])
+    b = np.array([-0.5, 0.0])
+    phi = np.array([[0.0, 1.0], [0.2, 1.0], [0.7, 1.0], [0.9, 1.0], [0.0, 1.0]])
+    assert goal_entry(phi, 4, False, 0, W, b) == 2          # option whose goal is option 0's set
+    assert goal_entry(phi, 4, True, -1, W, b) == 4          # a root: the task's end
+    assert goal_entry(phi, 4, False, -1, W, b) is None
+    assert goal_entry(phi[2:], 2, False, 0, W, b) is None   # starting inside gives no entry
+
+
+def test_a_new_chain_holds_one_gestating_root():
+    st = ChainState.start(4, 3)
+    assert st.created == 1 and st.gestating.tolist() == [True, False, False, False]
+    assert not st.learned().any()
+
+
+@pytest.mark.slow
+def test_skill_chaining_creates_a_chain_back_from_the_goal_on_an_easy_map():
+    """pynball-rl's easy map (one start), 2 runs x 14 episodes, gestation 3: each run learns at
+    least two options, option k's goal is option k-1's initiation set, and the chain runs back
+    from the goal: on the runs' own last paths, the states the root accepts are nearer the hole
+    than the states only its child accepts. Seeded; measured: 3-5 options per run."""
+    import jax
+
+    from cst_bayes.domains.pinball.learning import AGENT, learn, pinball_task
+    from cst_bayes.domains.pinball.maps import load_map
+    from cst_bayes.domains.pinball.sim import Pinball
+
+    path = resources.files("pynball_rl") / "configs" / "easy_config.toml"
+    m = load_map(str(path))
+    cfg = AGENT._replace(max_steps=1000)
+    res = learn(["skill_chaining"], 2, 14, [], m, seed=0, cfg=cfg,
+                chain=ChainConfig(max_options=6, gestation=3, window=100, max_negatives=200))
+    states = res["chain_states"]["skill_chaining"]
+    task, C = pinball_task(m)
+    sim = Pinball(m)
+    target = np.asarray(m.target)
+    for st in states:
+        n = int(st.learned().sum())
+        assert n >= 2, res["chains"]
+        assert st.parent[0] == -1 and all(st.parent[k] == k - 1 for k in range(1, st.created))
+        # states along random rollouts from the start, and which option accepts them
+        rng = np.random.default_rng(0)
+        with jax.enable_x64(True):
+            acts = rng.integers(0, 5, size=(64, 300))
+            out = sim.rollout_batch(np.tile(sim.reset(0), (64, 1)), acts)
+            xs = np.asarray(out.state).reshape(-1, 4)
+        from cst_bayes.domains.pinball.learning import _phi
+
+        inside = _phi(xs, C) @ st.init_w[:2].T + st.init_b[:2] > 0
+        d = np.linalg.norm(xs[:, :2] - target, axis=1)
+        root, child_only = inside[:, 0], inside[:, 1] & ~inside[:, 0]
+        assert root.any() and child_only.any()
+        assert d[root].mean() < d[child_only].mean()
