@@ -96,7 +96,7 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     return buf.getvalue()
 
 
-def run(out: str | Path, runs: int = 10, episodes: int = 40,
+def run(out: str | Path, runs: int = 10, episodes: int = 30,
         agents: Sequence[str] = ("cst", "skill_chaining", "pre_learned"), seed: int = 0,
         trees: str | Path | None = None, pairs: int = 1, max_steps: int | None = None,
         pretrain: int | None = None,
