@@ -129,8 +129,8 @@ def register(subparsers) -> None:
     ln.add_argument("--runs", type=int, default=10, help="runs per agent (default 10)")
     ln.add_argument("--episodes", type=int, default=30, help="episodes per run (default 30)")
     ln.add_argument("--agents", default="cst,skill_chaining,pre_learned",
-                    help="comma-separated agents from cst, skill_chaining, pre_learned, flat "
-                         "(default cst,skill_chaining,pre_learned)")
+                    help="comma-separated agents from cst, skill_chaining, pre_learned, flat, "
+                         "replay_chaining (default cst,skill_chaining,pre_learned)")
     ln.add_argument("--pretrain", type=int, default=None,
                     help="skill-chaining episodes whose skills the pre_learned agents get "
                          "(default --episodes; the paper: 250)")

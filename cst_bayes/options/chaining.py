@@ -1,4 +1,4 @@
-"""Skill chaining (Konidaris & Barto 2009b): options discovered back from the goal, between episodes.
+"""Skill chaining (Konidaris & Barto 2009b): options discovered back from the goal.
 
 The agent's episodes run in JAX (:func:`~cst_bayes.options.agent.episode` with
 ``record=True``); this module is the between-episode bookkeeping, in NumPy, one run at a time:
@@ -107,7 +107,7 @@ def goal_entry(phi_path: np.ndarray, steps: int, done: bool, parent: int, init_w
 
 def chain_update(st: ChainState, path: np.ndarray, steps: int, done: bool,
                  featurize: Callable[[np.ndarray], np.ndarray], starts: np.ndarray,
-                 cfg: ChainConfig = ChainConfig(),
+                 cfg: ChainConfig | None = None,
                  current_w: np.ndarray | None = None,
                  current_b: np.ndarray | None = None) -> ChainState:
     """One episode's bookkeeping for one run (see the module docstring).
@@ -121,12 +121,13 @@ def chain_update(st: ChainState, path: np.ndarray, steps: int, done: bool,
             path and on ``starts``: two fixed shapes).
         starts: ``(S, d)`` the task's start observations (the chain is complete when a learned
             initiation set holds all of them).
-        cfg: the settings.
+        cfg: the settings (default :class:`ChainConfig`'s).
         current_w, current_b: the agent's current initiation classifiers (learned ones change
             online by negatives); copied into ``st`` first.
     """
     from cst_bayes.trees.skill import fit_initiation
 
+    cfg = ChainConfig() if cfg is None else cfg
     if current_w is not None:
         learned = st.learned()
         st.init_w[learned] = current_w[learned]

@@ -80,7 +80,8 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     import matplotlib.pyplot as plt
 
     labels = {"cst": "CST", "skill_chaining": "Skill chaining",
-              "pre_learned": "Pre-learned skills", "flat": "Flat (no options)"}
+              "pre_learned": "Pre-learned skills", "flat": "Flat (no options)",
+              "replay_chaining": "Replay, then skill chaining"}
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for name, mean in curves.items():
         x = np.arange(1, len(mean) + 1)

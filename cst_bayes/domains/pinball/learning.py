@@ -49,13 +49,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
-from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options import replay as replay_options
+from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 
 __all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
            "scale_state", "skill_data",
-           "cst_options", "learn", "AGENTS"]
+           "cst_options", "task_replay", "learn", "AGENTS"]
 
 ORDER = 3
 """Fourier order of every linear function here (the merge basis, 256 functions)."""
@@ -71,7 +71,7 @@ REPLAY_ALPHA = 0.01
 REPLAY_PASSES = 10
 """Section 5.2: "10 episodes of experience replay"."""
 
-AGENTS = ("cst", "skill_chaining", "pre_learned", "flat")
+AGENTS = ("cst", "skill_chaining", "pre_learned", "flat", "replay_chaining")
 
 
 def scale_state(s):
@@ -248,6 +248,36 @@ def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
     return after
 
 
+def task_replay(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
+                cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES,
+                replay_alpha: float | None = None) -> jax.Array:
+    """``(A, F)`` primitive-action values from ``passes`` episodes of backward experience replay
+    of a pair's whole demonstrations on the task's own reward (no option pseudo-reward): the
+    side remark of Section 5.3 ("experience replay using the demonstration trajectories to
+    initialize their overall task value function")."""
+    ids = {s["id"]: s for s in skills}
+
+    def depth(s):
+        return 0 if s["parent"] is None else 1 + depth(ids[s["parent"]])
+
+    # root first, each skill's transitions already in reverse time: the goal's reward reaches
+    # the demonstrations' starts in one pass
+    tr = [s["transitions"] for s in sorted(skills, key=depth)]
+    s_ = np.concatenate([t["s"] for t in tr])
+    with jax.enable_x64(True):
+        n = len(s_)
+        T = Transitions(option=jnp.zeros(n, int), phi=jnp.asarray(_phi(s_, C)),
+                        action=jnp.asarray(np.concatenate([t["a"] for t in tr])),
+                        reward=jnp.asarray(np.concatenate([t["r"] for t in tr])),
+                        phi2=jnp.asarray(_phi(np.concatenate([t["s2"] for t in tr]), C)),
+                        goal=jnp.zeros(n, bool),
+                        done=jnp.asarray(np.concatenate([t["done"] for t in tr])))
+        one = make_options(jnp.zeros((1, len(C))), jnp.zeros(1), [-1], num_actions)
+        rate = REPLAY_ALPHA if replay_alpha is None else replay_alpha
+        out = replay_options(one, T, jnp.asarray(rate_scale(C)), rate, cfg.gamma, 0.0, passes)
+    return out.policy_w[0]
+
+
 def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict[str, Any]]],
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
           progress: Callable[[str, int, int], None] | None = None,
@@ -271,12 +301,14 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}, "chains": {}}
     chained: dict[str, Any] = {}
 
-    def skill_chaining(n_ep, name, prog):
+    def skill_chaining(n_ep, name, prog, q_init=None):
         states = [ChainState.start(chain.max_options, F) for _ in range(runs)]
         one = make_options(jnp.zeros((chain.max_options, F)),
                            jnp.full(chain.max_options, NEVER), np.full(chain.max_options, -1),
                            A, gestating=states[0].gestating)
         agent = jax.vmap(lambda o: make_agent(o, A, scale))(_stack([one] * runs))
+        if q_init is not None:  # (runs, A, F): the primitive actions' initial values
+            agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init))
         agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
                                        after=_chainer(C, starts, chain, states))
         return agent, rets, steps, states
@@ -298,6 +330,16 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 out["returns"][name], out["steps"][name] = rets, steps
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
                 out.setdefault("chain_states", {})[name] = states
+                out["seconds"][name] = time.perf_counter() - t0
+                continue
+            elif name == "replay_chaining":
+                # Section 5.3's side remark: replay the whole demonstrations into the task's
+                # (primitive-action) values, then skill chaining
+                flat_q = [task_replay(t, C, A, cfg) for t in trees]
+                q0 = jnp.stack([flat_q[r % len(flat_q)] for r in range(runs)])
+                agent, rets, steps, states = skill_chaining(episodes, name, progress, q0)
+                out["returns"][name], out["steps"][name] = rets, steps
+                out["chains"][name] = [int(s.learned().sum()) for s in states]
                 out["seconds"][name] = time.perf_counter() - t0
                 continue
             elif name == "pre_learned":
