@@ -120,3 +120,23 @@ def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
                      str(out), "--quiet"]) == 2
     assert "--runs" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_cst_beats_flat_around_episode_10(setup):
+    """The fixture tree's CST agent against the flat agent, 10 runs x 10 episodes, cap 2000,
+    seed 0: CST's mean return over episodes 6-10 is higher, by a one-sided Welch t-test at
+    alpha = 0.05 (false-alarm rate 5% if the two agents were equally good). Measured on seeds
+    0-5: p = 0.002, 0.0009, 0.014, 0.0008, and see docs/options.md for 4-5; at episode 10 alone
+    the test is too weak (p from 0.013 to 0.22), so the window is episodes 6-10. This checks the
+    options' head start, not learning: neither agent improves in 10 episodes."""
+    from scipy import stats
+
+    from cst_bayes.domains.pinball.learning import learn
+
+    m, sim, trees = setup
+    res = learn(["cst", "flat"], 10, 10, trees, m, seed=0, cfg=AGENT._replace(max_steps=2000))
+    cst = res["returns"]["cst"][:, 5:10].mean(axis=1)
+    flat = res["returns"]["flat"][:, 5:10].mean(axis=1)
+    p = stats.ttest_ind(cst, flat, equal_var=False, alternative="greater").pvalue
+    assert p < 0.05, (cst.mean(), flat.mean(), p)
