@@ -127,8 +127,8 @@ def test_cst_beats_flat_around_episode_10(setup):
     """The fixture tree's CST agent against the flat agent, 10 runs x 10 episodes, cap 2000,
     seed 0: CST's mean return over episodes 6-10 is higher, by a one-sided Welch t-test at
     alpha = 0.05 (false-alarm rate 5% if the two agents were equally good). Measured on seeds
-    0-5: p = 0.002, 0.0009, 0.014, 0.0008, and see docs/options.md for 4-5; at episode 10 alone
-    the test is too weak (p from 0.013 to 0.22), so the window is episodes 6-10. This checks the
+    0-5: p = 0.002, 0.0009, 0.014, 0.0008, 0.0006, 0.012 (6 of 6 pass); at episode 10 alone the
+    test is too weak (p from 0.013 to 0.22), so the window is episodes 6-10. This checks the
     options' head start, not learning: neither agent improves in 10 episodes."""
     from scipy import stats
 
