@@ -87,6 +87,8 @@ class AgentConfig(NamedTuple):
         option_lam: the option policies' trace decay (0: one-step intra-option Q-learning).
         intra_option: update every option whose initiation set holds ``s`` (True), or only the
             executing one (False; gestating options learn everywhere either way).
+        primitives: primitive actions are choosable everywhere (True), or only where no option
+            can start (False).
     """
 
     alpha: float = 0.001
@@ -101,6 +103,7 @@ class AgentConfig(NamedTuple):
     lam: float = 0.0
     option_lam: float = 0.0
     intra_option: bool = True
+    primitives: bool = True
 
 
 class Agent(NamedTuple):
@@ -148,11 +151,12 @@ def egreedy(values, mask, epsilon, key, last: bool = False):
     return jnp.where(jax.random.uniform(k1) < epsilon, rand, greedy)
 
 
-def available(opts: OptionSet, phi, num_actions: int):
-    """``(A + n_opt,)`` bool: primitive actions, and options that can start at ``phi`` and are not
-    already at their goal."""
+def available(opts: OptionSet, phi, num_actions: int, primitives_everywhere: bool = True):
+    """``(A + n_opt,)`` bool: primitive actions (everywhere, or only where no option can start),
+    and options that can start at ``phi``, are not gestating and are not already at their goal."""
     ok = can_initiate(opts, phi) & ~opts.gestating & ~in_goal(opts, phi, jnp.asarray(False))
-    return jnp.concatenate([jnp.ones(num_actions, bool), ok])
+    prim = jnp.asarray(True) if primitives_everywhere else ~jnp.any(ok)
+    return jnp.concatenate([jnp.broadcast_to(prim, (num_actions,)), ok])
 
 
 def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = False
@@ -165,7 +169,7 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
     phi_init = task.features(env)
     dt = phi_init.dtype
     observe = task.observe or task.features
-    choice0 = egreedy(agent.q_w @ phi_init, available(agent.options, phi_init, A), cfg.epsilon,
+    choice0 = egreedy(agent.q_w @ phi_init, available(agent.options, phi_init, A, cfg.primitives), cfg.epsilon,
                       kc, last=True)
 
     def cond(c):
@@ -218,7 +222,7 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         if n_opt > 0:
             opts = add_negative(opts, o, c["phi0"], cfg.negative_rate, timeout)
         # SMDP Q(lambda) at the top level, when the choice ends
-        avail2 = available(opts, phi2, A)
+        avail2 = available(opts, phi2, A, cfg.primitives)
         boot = jnp.max(jnp.where(avail2, ag.q_w @ phi2, -jnp.inf))
         target = R + disc * jnp.where(done2, 0.0, boot)
         d = target - ag.q_w[choice] @ c["phi0"]
