@@ -169,8 +169,8 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
     phi_init = task.features(env)
     dt = phi_init.dtype
     observe = task.observe or task.features
-    choice0 = egreedy(agent.q_w @ phi_init, available(agent.options, phi_init, A, cfg.primitives), cfg.epsilon,
-                      kc, last=True)
+    avail0 = available(agent.options, phi_init, A, cfg.primitives)
+    choice0 = egreedy(agent.q_w @ phi_init, avail0, cfg.epsilon, kc, last=True)
 
     def cond(c):
         return ~c["done"] & (c["t"] < cfg.max_steps)
