@@ -289,8 +289,10 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
 
     CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r`` is given the skills
     that skill-chaining run ``r`` learned in ``pretrain`` episodes (default ``episodes``; the
-    paper: 250) without its top-level values; when ``skill_chaining`` is also asked for and
-    ``pretrain == episodes``, that same run's skills are used (no second pre-training).
+    paper: 250) without its top-level values; when ``skill_chaining`` is also asked for (before
+    ``pre_learned``), its run lasts ``max(episodes, pretrain)`` episodes, its curve is the first
+    ``episodes`` and the pre-learned agents get its skills (no second pre-training; the
+    ``chains`` count is then after ``pretrain`` episodes).
     """
     task, C = pinball_task(pinball_map)
     scale = rate_scale(C)
@@ -325,8 +327,12 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 one = make_options(jnp.zeros((0, F)), jnp.zeros(0), np.zeros(0, int), A)
                 opts = _stack([one] * runs)
             elif name == "skill_chaining":
-                agent, rets, steps, states = skill_chaining(episodes, name, progress)
-                chained[name] = (episodes, agent, states)
+                # one run serves both when the pre-learned agents need more episodes: its first
+                # `episodes` are exactly a shorter run's (each episode's key is fold_in(seed, e))
+                n = max(episodes, pretrain) if "pre_learned" in agents else episodes
+                agent, rets, steps, states = skill_chaining(n, name, progress)
+                chained[name] = (n, agent, states)
+                rets, steps = rets[:, :episodes], steps[:, :episodes]
                 out["returns"][name], out["steps"][name] = rets, steps
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
                 out.setdefault("chain_states", {})[name] = states
