@@ -28,10 +28,12 @@ def test_a_new_chain_holds_one_gestating_root():
 
 @pytest.mark.slow
 def test_skill_chaining_creates_a_chain_back_from_the_goal_on_an_easy_map():
-    """pynball-rl's easy map (one start), 2 runs x 14 episodes, gestation 3: each run learns at
-    least two options, option k's goal is option k-1's initiation set, and the chain runs back
-    from the goal: on the runs' own last paths, the states the root accepts are nearer the hole
-    than the states only its child accepts. Seeded; measured: 3-5 options per run."""
+    """pynball-rl's easy map (one start), 2 runs x 20 episodes, gestation 3, cap 1000: each run
+    learns at least two options, option k's goal is option k-1's initiation set, and the chain
+    runs back from the goal: on random rollouts from the start, the states the root accepts are
+    nearer the hole than the states only its child accepts. Seeded (seed 0); measured on seeds
+    0-2: 3, 2 / 3, 3 / 3, 3 learned options in the two runs, and the whole test passes on
+    each."""
     import jax
 
     from cst_bayes.domains.pinball.learning import AGENT, learn, pinball_task
@@ -41,7 +43,7 @@ def test_skill_chaining_creates_a_chain_back_from_the_goal_on_an_easy_map():
     path = resources.files("pynball_rl") / "configs" / "easy_config.toml"
     m = load_map(str(path))
     cfg = AGENT._replace(max_steps=1000)
-    res = learn(["skill_chaining"], 2, 14, [], m, seed=0, cfg=cfg,
+    res = learn(["skill_chaining"], 2, 20, [], m, seed=0, cfg=cfg,
                 chain=ChainConfig(max_options=6, gestation=3, window=100, max_negatives=200))
     states = res["chain_states"]["skill_chaining"]
     task, C = pinball_task(m)
