@@ -1,4 +1,4 @@
-"""Options that learn on Pinball (Section 5.3, Figure 11): CST agents and a flat agent.
+"""Options that learn on Pinball (Section 5.3, Figure 11): CST, skill-chaining and other agents.
 
 **The task.** The paper's instance (:data:`~.experiment.MAP`); each episode starts, at rest, at
 one of the map's two start states drawn uniformly (the paper's Figure 8 has two starts and does
@@ -24,18 +24,20 @@ follows. The top level starts at zero.
 
 **Flat agent**: the same learner with no options (primitive actions only).
 
+**Skill chaining** (:data:`CHAIN`, :mod:`cst_bayes.options.chaining`) and **pre-learned**
+agents (the skills a skill-chaining run learned in ``pretrain`` episodes, without its top-level
+values); ``replay_chaining`` replays the whole demonstrations into the task's values first
+(:func:`task_replay`, Section 5.3's side remark).
+
 **Parameters** (:data:`AGENT`): Konidaris & Barto (2009b) state their Pinball learners' settings
-in their text, which is not in our corpus; the values below are our choices, the paper's
-reference point being "as in Konidaris and Barto [2009b]": gamma = 1 (the task is episodic);
-epsilon = 0.01 at both levels (greedy tie-breaking on zero-initialised values already explores,
-since every step costs); learning rates 0.01 with the Fourier per-function scaling ``1 / ||c||``
-(measured: 0.001 learned nothing visible in 20 episodes, and 0.001-rate replay left the policies'
-values far below the goal bonus); option budget 100 steps, about 1.5 times the longest
-demonstrated segment (69 steps: a skill that has not reached its goal by then has lost the
-ball's line; 250 burned more of each episode per failure); an option's
-pseudo-reward on reaching its goal +10,000, the hole's reward, so that every option's values are
-on the task's scale; initiation-set step 0.5 per new negative (the classifier's score at the
-failed start state falls by half its probability; :func:`~cst_bayes.options.add_negative`).
+in their text, which is not in our corpus; the values are our choices (docs/options.md has the
+table and the measurements behind it): gamma = 1; Watkins traces lambda = 0.9 at both levels
+(on pynball-rl's easy map a flat learner with traces reached the hole in 80% of episodes 36-40,
+58% without); rates 0.001 with the Fourier per-function scaling ``1 / ||c||`` (with traces the
+effective step is about half way to the target); epsilon = 0.01 at both levels; option budget
+100 steps, about 1.5 times the longest demonstrated segment (69 steps); an option's
+pseudo-reward on reaching its goal +10,000, the hole's reward; initiation-set step 0.5 per new
+negative; replay at :data:`REPLAY_ALPHA` = 0.01 (0.001 left the values far below the bonus).
 """
 
 from __future__ import annotations
