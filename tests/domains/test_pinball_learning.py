@@ -101,7 +101,7 @@ def test_bad_agents_are_rejected_before_anything_runs(tmp_path):
     from cst_bayes.errors import ConfigError
 
     with pytest.raises(ConfigError, match="--agents"):
-        run(tmp_path, agents=("cst", "skill_chaining"), trees=TREES)
+        run(tmp_path, agents=("cst", "options_from_nowhere"), trees=TREES)
     with pytest.raises(ConfigError, match="tree"):
         run(tmp_path, trees=tmp_path)
     assert not any(tmp_path.iterdir())
@@ -112,10 +112,31 @@ def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
 
     assert cli.main(["pinball", "learn", "--help"]) == 0
     text = capsys.readouterr().out
-    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet"):
+    for option in ("--runs", "--episodes", "--agents", "--trees", "--max-steps", "--quiet",
+                   "--paper", "--pretrain"):
         assert option in text
     out = tmp_path / "o"
     assert cli.main(["pinball", "learn", "--runs", "0", "--trees", str(TREES), "--out",
                      str(out), "--quiet"]) == 2
     assert "--runs" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_cst_beats_flat_around_episode_10(setup):
+    """The fixture tree's CST agent against the flat agent, 10 runs x 10 episodes, cap 2000,
+    seed 0: CST's mean return over episodes 6-10 is higher, by a one-sided Welch t-test at
+    alpha = 0.05 (false-alarm rate 5% if the two agents were equally good). Measured on seeds
+    0-5: p = 0.002, 0.0009, 0.014, 0.0008, 0.0006, 0.012 (6 of 6 pass); at episode 10 alone the
+    test is too weak (p from 0.013 to 0.22), so the window is episodes 6-10. This checks the
+    options' head start, not learning: neither agent improves in 10 episodes."""
+    from scipy import stats
+
+    from cst_bayes.domains.pinball.learning import learn
+
+    m, sim, trees = setup
+    res = learn(["cst", "flat"], 10, 10, trees, m, seed=0, cfg=AGENT._replace(max_steps=2000))
+    cst = res["returns"]["cst"][:, 5:10].mean(axis=1)
+    flat = res["returns"]["flat"][:, 5:10].mean(axis=1)
+    p = stats.ttest_ind(cst, flat, equal_var=False, alternative="greater").pvalue
+    assert p < 0.05, (cst.mean(), flat.mean(), p)

@@ -1,4 +1,4 @@
-"""Options that learn on Pinball (Section 5.3, Figure 11): CST agents and a flat agent.
+"""Options that learn on Pinball (Section 5.3, Figure 11): CST, skill-chaining and other agents.
 
 **The task.** The paper's instance (:data:`~.experiment.MAP`); each episode starts, at rest, at
 one of the map's two start states drawn uniformly (the paper's Figure 8 has two starts and does
@@ -24,18 +24,20 @@ follows. The top level starts at zero.
 
 **Flat agent**: the same learner with no options (primitive actions only).
 
+**Skill chaining** (:data:`CHAIN`, :mod:`cst_bayes.options.chaining`) and **pre-learned**
+agents (the skills a skill-chaining run learned in ``pretrain`` episodes, without its top-level
+values); ``replay_chaining`` replays the whole demonstrations into the task's values first
+(:func:`task_replay`, Section 5.3's side remark).
+
 **Parameters** (:data:`AGENT`): Konidaris & Barto (2009b) state their Pinball learners' settings
-in their text, which is not in our corpus; the values below are our choices, the paper's
-reference point being "as in Konidaris and Barto [2009b]": gamma = 1 (the task is episodic);
-epsilon = 0.01 at both levels (greedy tie-breaking on zero-initialised values already explores,
-since every step costs); learning rates 0.01 with the Fourier per-function scaling ``1 / ||c||``
-(measured: 0.001 learned nothing visible in 20 episodes, and 0.001-rate replay left the policies'
-values far below the goal bonus); option budget 100 steps, about 1.5 times the longest
-demonstrated segment (69 steps: a skill that has not reached its goal by then has lost the
-ball's line; 250 burned more of each episode per failure); an option's
-pseudo-reward on reaching its goal +10,000, the hole's reward, so that every option's values are
-on the task's scale; initiation-set step 0.5 per new negative (the classifier's score at the
-failed start state falls by half its probability; :func:`~cst_bayes.options.add_negative`).
+in their text, which is not in our corpus; the values are our choices (docs/options.md has the
+table and the measurements behind it): gamma = 1; Watkins traces lambda = 0.9 at both levels
+(on pynball-rl's easy map a flat learner with traces reached the hole in 80% of episodes 36-40,
+58% without); rates 0.001 with the Fourier per-function scaling ``1 / ||c||`` (with traces the
+effective step is about half way to the target); epsilon = 0.01 at both levels; option budget
+100 steps, about 1.5 times the longest demonstrated segment (69 steps); an option's
+pseudo-reward on reaching its goal +10,000, the hole's reward; initiation-set step 0.5 per new
+negative; replay at :data:`REPLAY_ALPHA` = 0.01 (0.001 left the values far below the bonus).
 """
 
 from __future__ import annotations
@@ -50,23 +52,28 @@ import numpy as np
 
 from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
 from cst_bayes.options import replay as replay_options
+from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 
-__all__ = ["ORDER", "AGENT", "REPLAY_PASSES", "pinball_task", "scale_state", "skill_data",
-           "cst_options", "learn", "AGENTS"]
+__all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
+           "scale_state", "skill_data",
+           "cst_options", "task_replay", "learn", "AGENTS"]
 
 ORDER = 3
 """Fourier order of every linear function here (the merge basis, 256 functions)."""
 
-AGENT = AgentConfig(alpha=0.01, option_alpha=0.01, gamma=1.0, epsilon=0.01,
+AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     option_epsilon=0.01, budget=100, max_steps=2000, goal_reward=10_000.0,
-                    negative_rate=0.5)
+                    negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True)
 """The learners' settings (module docstring)."""
+
+REPLAY_ALPHA = 0.01
+"""Learning rate of the 10 replay episodes (module docstring)."""
 
 REPLAY_PASSES = 10
 """Section 5.2: "10 episodes of experience replay"."""
 
-AGENTS = ("cst", "flat")
+AGENTS = ("cst", "skill_chaining", "pre_learned", "flat", "replay_chaining")
 
 
 def scale_state(s):
@@ -78,15 +85,15 @@ def scale_state(s):
     return jnp.clip((s - lo) / (hi - lo), 0.0, 1.0)
 
 
-def pinball_task(pinball_map) -> tuple[Task, np.ndarray]:
-    """The learning task over a map, and the basis's coefficients."""
+def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
+    """The learning task over a map, and the basis's coefficients (Fourier order ``order``)."""
     from cst_bayes.domains.pinball.sim import step
 
     with jax.enable_x64(True):
         m = jax.tree.map(jnp.asarray, pinball_map.arrays())
         starts = jnp.asarray(np.asarray(pinball_map.starts, float))
     sd = int(pinball_map.step_duration)
-    C = coefficients(4, ORDER)
+    C = coefficients(4, order)
 
     def reset(key):
         i = jax.random.randint(key, (), 0, starts.shape[0])
@@ -99,7 +106,7 @@ def pinball_task(pinball_map) -> tuple[Task, np.ndarray]:
     def feats(env):
         return features(scale_state(env[0]), C)
 
-    return Task(reset, env_step, feats, int(pinball_map.num_actions)), C
+    return Task(reset, env_step, feats, int(pinball_map.num_actions), lambda env: env[0]), C
 
 
 def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -156,7 +163,7 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
     """The option set of one tree: initiation sets fitted on the demonstration data, policies
     initialised by ``passes`` replay episodes; padded with never-available options to
     ``pad_to`` (so trees of different sizes batch together). The replay's learning rate is
-    ``replay_alpha`` (default: the online ``cfg.option_alpha``)."""
+    ``replay_alpha`` (default :data:`REPLAY_ALPHA`)."""
     from cst_bayes.trees.skill import fit_initiation
 
     ids = [s["id"] for s in skills]
@@ -185,22 +192,131 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
                 goal=jnp.asarray(tr["done"] if is_root else tr["end"]),
                 done=jnp.asarray(tr["done"])))
         tr_all = Transitions(*[jnp.concatenate(x) for x in zip(*parts, strict=True)])
-        rate = cfg.option_alpha if replay_alpha is None else replay_alpha
+        rate = REPLAY_ALPHA if replay_alpha is None else replay_alpha
         opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), rate,
                               cfg.gamma, cfg.goal_reward, passes)
     return opts
 
 
+CHAIN = ChainConfig(max_options=8, gestation=10, window=100, max_negatives=200)
+"""Skill chaining's settings (:mod:`cst_bayes.options.chaining`; module docstring)."""
+
+
+def _stack(sets):
+    return jax.tree.map(lambda *x: jnp.stack(x), *sets)
+
+
+def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None):
+    """``episodes`` vmapped episodes of ``runs`` agents; ``after(agent, res) -> agent`` runs
+    between episodes (skill chaining's bookkeeping; it gets the recorded paths)."""
+    run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k, record=after is not None)))
+    key = jax.random.PRNGKey(seed)
+    rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
+    for e in range(episodes):
+        keys = jax.random.split(jax.random.fold_in(key, e), runs)
+        res = run(agent, keys)
+        agent = res.agent
+        rets[:, e] = np.asarray(res.ret)
+        steps[:, e] = np.asarray(res.steps)
+        if after is not None:
+            agent = after(agent, res)
+        if progress is not None:
+            progress(name, e + 1, episodes)
+    return agent, rets, steps
+
+
+def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
+    """The between-episode update of skill-chaining agents (one :class:`ChainState` a run)."""
+
+    f = jax.jit(jax.vmap(lambda s: features(scale_state(s), C)))
+
+    def featurize(x):
+        with jax.enable_x64(True):
+            return np.asarray(f(jnp.asarray(x, float)))
+
+    def after(agent, res):
+        opts = agent.options
+        W, b = np.array(opts.init_w), np.array(opts.init_b)
+        paths, steps, done = np.asarray(res.path), np.asarray(res.steps), np.asarray(res.done)
+        for r, st in enumerate(states):
+            chain_update(st, paths[r], int(steps[r]), bool(done[r]), featurize, starts, chain,
+                         W[r], b[r])
+        new = opts._replace(init_w=jnp.asarray(np.stack([s.init_w for s in states])),
+                            init_b=jnp.asarray(np.stack([s.init_b for s in states])),
+                            parent=jnp.asarray(np.stack([s.parent for s in states])),
+                            gestating=jnp.asarray(np.stack([s.gestating for s in states])))
+        return agent._replace(options=new)
+
+    return after
+
+
+def task_replay(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
+                cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES,
+                replay_alpha: float | None = None) -> jax.Array:
+    """``(A, F)`` primitive-action values from ``passes`` episodes of backward experience replay
+    of a pair's whole demonstrations on the task's own reward (no option pseudo-reward): the
+    side remark of Section 5.3 ("experience replay using the demonstration trajectories to
+    initialize their overall task value function")."""
+    ids = {s["id"]: s for s in skills}
+
+    def depth(s):
+        return 0 if s["parent"] is None else 1 + depth(ids[s["parent"]])
+
+    # root first, each skill's transitions already in reverse time: the goal's reward reaches
+    # the demonstrations' starts in one pass
+    tr = [s["transitions"] for s in sorted(skills, key=depth)]
+    s_ = np.concatenate([t["s"] for t in tr])
+    with jax.enable_x64(True):
+        n = len(s_)
+        T = Transitions(option=jnp.zeros(n, int), phi=jnp.asarray(_phi(s_, C)),
+                        action=jnp.asarray(np.concatenate([t["a"] for t in tr])),
+                        reward=jnp.asarray(np.concatenate([t["r"] for t in tr])),
+                        phi2=jnp.asarray(_phi(np.concatenate([t["s2"] for t in tr]), C)),
+                        goal=jnp.zeros(n, bool),
+                        done=jnp.asarray(np.concatenate([t["done"] for t in tr])))
+        one = make_options(jnp.zeros((1, len(C))), jnp.zeros(1), [-1], num_actions)
+        rate = REPLAY_ALPHA if replay_alpha is None else replay_alpha
+        out = replay_options(one, T, jnp.asarray(rate_scale(C)), rate, cfg.gamma, 0.0, passes)
+    return out.policy_w[0]
+
+
 def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict[str, Any]]],
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
           progress: Callable[[str, int, int], None] | None = None,
-          replay_alpha: float | None = None) -> dict[str, Any]:
+          replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
+          pretrain: int | None = None) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
-    "seconds": {name: s}}``. CST run ``r`` uses tree ``r % len(trees)``; runs are vmapped."""
+    "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
+    {"skill_chaining": [ChainState per run]}}``; runs are vmapped.
+
+    CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r`` is given the skills
+    that skill-chaining run ``r`` learned in ``pretrain`` episodes (default ``episodes``; the
+    paper: 250) without its top-level values; when ``skill_chaining`` is also asked for (before
+    ``pre_learned``), its run lasts ``max(episodes, pretrain)`` episodes, its curve is the first
+    ``episodes`` and the pre-learned agents get its skills (no second pre-training; the
+    ``chains`` count is then after ``pretrain`` episodes).
+    """
     task, C = pinball_task(pinball_map)
     scale = rate_scale(C)
     A = task.num_actions
-    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}}
+    F = len(C)
+    starts = np.array([[x, y, 0.0, 0.0] for x, y in pinball_map.starts])
+    pretrain = episodes if pretrain is None else int(pretrain)
+    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}, "chains": {}}
+    chained: dict[str, Any] = {}
+
+    def skill_chaining(n_ep, name, prog, q_init=None):
+        states = [ChainState.start(chain.max_options, F) for _ in range(runs)]
+        one = make_options(jnp.zeros((chain.max_options, F)),
+                           jnp.full(chain.max_options, NEVER), np.full(chain.max_options, -1),
+                           A, gestating=states[0].gestating)
+        agent = jax.vmap(lambda o: make_agent(o, A, scale))(_stack([one] * runs))
+        if q_init is not None:  # (runs, A, F): the primitive actions' initial values
+            agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init))
+        agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
+                                       after=_chainer(C, starts, chain, states))
+        return agent, rets, steps, states
+
     for name in agents:
         t0 = time.perf_counter()
         with jax.enable_x64(True):
@@ -208,25 +324,47 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 pad = max(len(t) for t in trees)
                 sets = [cst_options(t, C, A, cfg, pad_to=pad, replay_alpha=replay_alpha)
                         for t in trees]
-                per_run = [sets[r % len(sets)] for r in range(runs)]
-                opts = jax.tree.map(lambda *x: jnp.stack(x), *per_run)
+                opts = _stack([sets[r % len(sets)] for r in range(runs)])
             elif name == "flat":
-                one = make_options(jnp.zeros((0, len(C))), jnp.zeros(0), np.zeros(0, int), A)
-                opts = jax.tree.map(lambda x: jnp.stack([x] * runs), one)
+                one = make_options(jnp.zeros((0, F)), jnp.zeros(0), np.zeros(0, int), A)
+                opts = _stack([one] * runs)
+            elif name == "skill_chaining":
+                # one run serves both when the pre-learned agents need more episodes: its first
+                # `episodes` are exactly a shorter run's (each episode's key is fold_in(seed, e))
+                n = max(episodes, pretrain) if "pre_learned" in agents else episodes
+                agent, rets, steps, states = skill_chaining(n, name, progress)
+                chained[name] = (n, agent, states)
+                rets, steps = rets[:, :episodes], steps[:, :episodes]
+                out["returns"][name], out["steps"][name] = rets, steps
+                out["chains"][name] = [int(s.learned().sum()) for s in states]
+                out.setdefault("chain_states", {})[name] = states
+                out["seconds"][name] = time.perf_counter() - t0
+                continue
+            elif name == "replay_chaining":
+                # Section 5.3's side remark: replay the whole demonstrations into the task's
+                # (primitive-action) values, then skill chaining
+                flat_q = [task_replay(t, C, A, cfg) for t in trees]
+                q0 = jnp.stack([flat_q[r % len(flat_q)] for r in range(runs)])
+                agent, rets, steps, states = skill_chaining(episodes, name, progress, q0)
+                out["returns"][name], out["steps"][name] = rets, steps
+                out["chains"][name] = [int(s.learned().sum()) for s in states]
+                out["seconds"][name] = time.perf_counter() - t0
+                continue
+            elif name == "pre_learned":
+                if "skill_chaining" in chained and chained["skill_chaining"][0] == pretrain:
+                    _, sc_agent, states = chained["skill_chaining"]
+                else:
+                    sc_agent, _, _, states = skill_chaining(pretrain, "pre-training", progress)
+                learned = np.stack([s.learned() for s in states])
+                o = sc_agent.options
+                opts = o._replace(
+                    init_b=jnp.where(jnp.asarray(learned), o.init_b, NEVER),
+                    gestating=jnp.zeros_like(o.gestating))
+                out["chains"][name] = [int(x) for x in learned.sum(axis=1)]
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
             agent = jax.vmap(lambda o: make_agent(o, A, scale))(opts)
-            run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
-            key = jax.random.PRNGKey(seed)
-            rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
-            for e in range(episodes):
-                keys = jax.random.split(jax.random.fold_in(key, e), runs)
-                res = run(agent, keys)
-                agent = res.agent
-                rets[:, e] = np.asarray(res.ret)
-                steps[:, e] = np.asarray(res.steps)
-                if progress is not None:
-                    progress(name, e + 1, episodes)
+            _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress)
         out["returns"][name] = rets
         out["steps"][name] = steps
         out["seconds"][name] = time.perf_counter() - t0
