@@ -59,6 +59,10 @@ def test_segment_many_is_the_same_in_one_thread_and_in_several(monkeypatch):
     assert [c.changepoints for c in one] == [c.changepoints for c in three]
     assert [c.log_map for c in one] == [c.log_map for c in three]
     assert any(len(c.changepoints) > 1 for c in one)
+    cfg = synthetic.piecewise_linear_config()  # the argument overrides the environment
+    frames = [synthetic.piecewise_linear(300 + 40 * i, seed=i)[0] for i in range(5)]
+    two = segment_many(frames, cfg, seed=3, threads=2)
+    assert [c.log_map for c in two] == [c.log_map for c in one]
 
 
 def test_build_tree_is_the_same_in_one_thread_and_in_two(monkeypatch):

@@ -280,42 +280,55 @@ def _stderr_of(argv: list[str]) -> tuple[int, str]:
 @pytest.mark.slow
 def test_a_killed_worker_s_tasks_are_retried_elsewhere(inputs, reference, client, tmp_path,
                                                         monkeypatch):
+    """A worker killed while it runs a batch: the batch is computed again by another process.
+
+    The kill races the task (a batch takes about a second): when the task's result reached
+    the scheduler before the signal, nothing was lost and nothing was retried. Such an attempt
+    proves nothing about retries, so the run is repeated (at most 4 attempts, each with every
+    output checked) until one kill lands inside its task.
+    """
     writes: list[str] = []
     real = dist_api.atomic_write
     monkeypatch.setattr(dist_api, "atomic_write",
                         lambda path, data: writes.append(Path(path).name) or real(path, data))
-    pids = client.run(os.getpid)
-    killed: dict[str, object] = {}
+    retried = False
+    for attempt in range(4):
+        writes.clear()
+        pids = client.run(os.getpid)
+        killed: dict[str, object] = {}
 
-    def kill_one_busy_worker():
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and not killed:
-            for addr, keys in client.processing().items():
-                busy = [k for k in keys if str(k).startswith("cst-segment-batch-")]
-                if busy and addr in pids:
-                    time.sleep(0.5)  # well inside the task (it takes seconds)
-                    if set(client.processing().get(addr, ())) & set(busy):
-                        os.kill(pids[addr], signal.SIGKILL)
-                        killed.update(pid=pids[addr], keys=busy)
-                        return
-            time.sleep(0.05)
+        def kill_one_busy_worker(pids=pids, killed=killed):
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and not killed:
+                for addr, keys in client.processing().items():
+                    busy = [k for k in keys if str(k).startswith("cst-segment-batch-")]
+                    if busy and addr in pids:
+                        time.sleep(0.5)  # inside the task, most of the time
+                        if set(client.processing().get(addr, ())) & set(busy):
+                            os.kill(pids[addr], signal.SIGKILL)
+                            killed.update(pid=pids[addr], keys=busy)
+                            return
+                time.sleep(0.05)
 
-    killer = threading.Thread(target=kill_one_busy_worker, daemon=True)
-    killer.start()
-    good = [str(inputs / "demos" / f"{n}.csv") for n in LENGTHS]
-    frame = segment_files(good, inputs / "cfg.toml", client, out_dir=tmp_path / "out",
-                          batch_size=1)
-    killer.join(timeout=10)
-    assert killed, "no worker was killed mid-task"
-    assert frame.attrs["failed"] == []
-    assert _outputs(tmp_path / "out") == {n: reference[n] for n in LENGTHS}
-    assert sorted(writes) == sorted([f"{n}.json" for n in LENGTHS]
-                                    + ["segments.parquet"])  # (manifest.json: its own writer)
-    # the task that was running on the killed worker was computed again by another process
-    batch = int(str(killed["keys"][0]).rsplit("-", 1)[1])
-    order = plan_batches([LENGTHS[n] for n in LENGTHS], 1)
-    victim = list(LENGTHS)[order[batch][0]]
-    assert frame.attrs["pid"][victim] != killed["pid"]
+        killer = threading.Thread(target=kill_one_busy_worker, daemon=True)
+        killer.start()
+        good = [str(inputs / "demos" / f"{n}.csv") for n in LENGTHS]
+        out = tmp_path / f"out{attempt}"
+        frame = segment_files(good, inputs / "cfg.toml", client, out_dir=out, batch_size=1)
+        killer.join(timeout=10)
+        assert killed, "no worker was killed mid-task"
+        assert frame.attrs["failed"] == []
+        assert _outputs(out) == {n: reference[n] for n in LENGTHS}
+        assert sorted(writes) == sorted([f"{n}.json" for n in LENGTHS]
+                                        + ["segments.parquet"])  # (manifest.json: its own)
+        batch = int(str(killed["keys"][0]).rsplit("-", 1)[1])
+        order = plan_batches([LENGTHS[n] for n in LENGTHS], 1)
+        victim = list(LENGTHS)[order[batch][0]]
+        client.wait_for_workers(len(pids), timeout=60)  # the nanny restarts the killed one
+        if frame.attrs["pid"][victim] != killed["pid"]:
+            retried = True  # computed again by another process
+            break
+    assert retried, "every kill landed after its task had finished"
 
 
 @pytest.mark.slow

@@ -80,7 +80,9 @@ def segment_batch(paths: Sequence[str], config, method: str, seed: int,
     seeds = [demo_seed(seed, d.name) for d in demos]
 
     def run(ds, ss):
-        return segment_many(ds, config, method=method, keys=ss, with_merge=with_merge)
+        # one thread: Dask already runs one task per core, in processes
+        return segment_many(ds, config, method=method, keys=ss, with_merge=with_merge,
+                            threads=1)
 
     if demos:
         try:

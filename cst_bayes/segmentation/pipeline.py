@@ -233,6 +233,7 @@ def segment_many(
     seed: int | None = None,
     with_merge: bool | None = None,
     keys: Sequence[int | jax.Array] | None = None,
+    threads: int | None = None,
 ) -> list[SkillChain]:
     """Segment many demonstrations; the online method runs them in one vmapped call.
 
@@ -241,7 +242,8 @@ def segment_many(
     ``seed`` (default ``config.seed``), or ``keys[i]`` (an int seed or a key) when ``keys`` is
     given: then demonstration ``i``'s chain equals ``segment(demos[i], config, seed=keys[i])``
     whatever else is in the batch (:mod:`cst_bayes.distributed` relies on it). The exact method
-    runs them one by one.
+    runs them one by one. Both run in up to ``threads`` threads, one batch each (default
+    :func:`cst_bayes.cores.available`; the results do not depend on it).
     """
     _check_method(method)
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
@@ -251,7 +253,8 @@ def segment_many(
     merge_library, merge_model = _merge_builders(config, library, with_merge)
     datas = [library.prepare(d, model) for d in demos]
     if method == "exact":
-        results = thread_map(lambda d: exact_map_segmentation(model, d, config.p), datas)
+        results = thread_map(lambda d: exact_map_segmentation(model, d, config.p), datas,
+                             threads)
     else:
         if keys is None:
             keys = jax.random.split(as_key(config.seed if seed is None else seed), len(datas))
@@ -269,8 +272,9 @@ def segment_many(
 
         # one batch per core, in threads (cst_bayes.cores): each demonstration's result is
         # the same whatever else is in its batch
-        groups = split(list(range(len(datas))), available())
-        results = [r for part in thread_map(run, groups) for r in part]
+        workers = available() if threads is None else int(threads)
+        groups = split(list(range(len(datas))), workers)
+        results = [r for part in thread_map(run, groups, workers) for r in part]
     return [
         chain_from_result(r, d, library, model, method, config, demo.name,
                           None if merge_library is None else merge_library.features(demo),
