@@ -227,9 +227,7 @@ class BayesLinear(SegmentModel):
 
     def log_evidence_separate(self, a: BayesLinearStats, b: BayesLinearStats, n_a, n_b):
         """Eq. 15: one noise variance, block-diagonal ``A``, stacked ``b`` (2m basis functions)."""
-        m = a.A.shape[-1] + b.A.shape[-1]
-        y = self.residual(a) + self.residual(b)
-        return self._log_evidence(m, a.logdet + b.logdet, y, n_a + n_b)
+        return self.log_evidence_blocks([a, b], [n_a, n_b])
 
     def log_evidence_blocks(self, stats: Sequence[BayesLinearStats], ns: Sequence[Any]):
         """Eq. 15 for ``K`` groups: one noise variance, block-diagonal ``A``, stacked ``b``.

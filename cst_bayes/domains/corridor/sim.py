@@ -18,7 +18,6 @@ import pandas as pd
 
 from cst_bayes.domains.corridor.sensing import FEATURE_COLUMNS, CorridorSensor
 from cst_bayes.domains.corridor.world import START_POSE, CorridorLogic, build_world
-from cst_bayes.domains.red_room.sensing import wrap
 from cst_bayes.domains.red_room.sim import RedRoom
 
 __all__ = ["Corridor", "CorridorState", "COLUMNS", "ACTION_COLUMNS", "TRUTH_COLUMNS",
@@ -156,18 +155,12 @@ class Corridor(RedRoom):
         return self.robot.touching(self.room, link)
 
     # ------------------------------------------------------------------ stepping
-    def observe(self) -> dict[str, Any]:
-        """The current row: sensed features and ground truth (no action columns)."""
-        row: dict[str, Any] = self.sensor.features()
-        x, y, th = self.robot.pose()
-        hand = self.robot.hand_world() * 100
+    def _task_state(self) -> dict[str, float]:
+        """The corridor's ground-truth columns (:meth:`RedRoom.observe` adds them to a row)."""
         lg = self.logic
-        row.update(x=x * 100, y=y * 100, theta=float(wrap(th)), hand_x=float(hand[0]),
-                   hand_y=float(hand[1]), hand_z=float(hand[2]), t=self.t,
-                   door_angle=lg.door_angle(), door_open=float(lg.door_open()),
-                   panel_pressed=float(lg.panel_pressed),
-                   purple_source=_PURPLE_CODE[self.sensor.source.get("purple")])
-        return row
+        return dict(door_angle=lg.door_angle(), door_open=float(lg.door_open()),
+                    panel_pressed=float(lg.panel_pressed),
+                    purple_source=_PURPLE_CODE[self.sensor.source.get("purple")])
 
     def step(self, motor_mode: str, action: tuple[float, ...] | np.ndarray,
              controller: str = "", arm_goal: np.ndarray | None = None) -> dict[str, Any]:

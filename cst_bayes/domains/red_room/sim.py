@@ -290,12 +290,16 @@ class RedRoom:
         row: dict[str, Any] = self.sensor.features()
         x, y, th = self.robot.pose()
         hand = self.robot.hand_world() * 100
-        lg = self.logic
         row.update(x=x * 100, y=y * 100, theta=float(wrap(th)), hand_x=float(hand[0]),
-                   hand_y=float(hand[1]), hand_z=float(hand[2]), t=self.t,
-                   button_pressed=float(lg.button_pressed), handle_pulled=float(lg.handle_down),
-                   door_open=float(lg.door_open()), switch_pressed=float(lg.switch_pressed))
+                   hand_y=float(hand[1]), hand_z=float(hand[2]), t=self.t)
+        row.update(self._task_state())
         return row
+
+    def _task_state(self) -> dict[str, float]:
+        """The task's ground-truth columns of a row (a subclass's world has its own)."""
+        lg = self.logic
+        return dict(button_pressed=float(lg.button_pressed), handle_pulled=float(lg.handle_down),
+                    door_open=float(lg.door_open()), switch_pressed=float(lg.switch_pressed))
 
     def step(self, motor_mode: str, action: tuple[float, ...] | np.ndarray,
              controller: str = "", arm_goal: np.ndarray | None = None) -> dict[str, Any]:
