@@ -48,7 +48,7 @@ import jax.numpy as jnp
 from cst_bayes.options.option import OptionSet, add_negative, can_initiate, in_goal
 
 __all__ = ["Task", "AgentConfig", "Agent", "EpisodeResult", "make_agent", "episode",
-           "egreedy", "available"]
+           "egreedy", "available", "option_features"]
 
 
 class Task(NamedTuple):
@@ -61,6 +61,8 @@ class Task(NamedTuple):
         num_actions: ``A``.
         observe: ``env_state -> (d,)`` the state as a vector, recorded with ``record=True``
             (None: the features).
+        policy_features: ``x01 (d,) -> (F_o,)`` the option policies' basis over a state
+            rescaled to an option's box (needs ``observe``; used for option sets with boxes).
     """
 
     reset: Callable[[Any], Any]
@@ -68,6 +70,7 @@ class Task(NamedTuple):
     features: Callable[[Any], jax.Array]
     num_actions: int
     observe: Callable[[Any], jax.Array] | None = None
+    policy_features: Callable[[jax.Array], jax.Array] | None = None
 
 
 class AgentConfig(NamedTuple):
@@ -113,17 +116,21 @@ class Agent(NamedTuple):
         q_w: ``(A + n_opt, F)`` top-level values (primitive actions first, then the options).
         options: the :class:`~cst_bayes.options.option.OptionSet` (``n_opt`` may be 0).
         scale: ``(F,)`` per-feature learning-rate factors.
+        option_scale: ``(F_o,)`` the option policies' factors (None: ``scale``).
     """
 
     q_w: jax.Array
     options: OptionSet
     scale: jax.Array
+    option_scale: jax.Array | None = None
 
 
 class EpisodeResult(NamedTuple):
     """One episode's outcome: the updated agent, the return, the steps taken, whether the task
     ended (not the step cap), the options executed, and (``record=True``) the observations
-    ``(max_steps + 1, d)`` visited (rows past ``steps`` repeat the last)."""
+    ``(max_steps + 1, d)`` visited (rows past ``steps`` repeat the last); ``timeouts``: option
+    executions that ran out of ``budget``; ``primitive_steps``: steps the top level chose a
+    primitive action (the rest ran inside options)."""
 
     agent: Agent
     ret: jax.Array
@@ -131,14 +138,32 @@ class EpisodeResult(NamedTuple):
     done: jax.Array
     option_calls: jax.Array
     path: jax.Array | None = None
+    timeouts: jax.Array | None = None
+    primitive_steps: jax.Array | None = None
 
 
-def make_agent(options: OptionSet, num_actions: int, scale, q_w=None) -> Agent:
+def make_agent(options: OptionSet, num_actions: int, scale, q_w=None,
+               option_scale=None) -> Agent:
     """An agent with zero top-level values (unless ``q_w`` is given)."""
     n_opt, F = options.init_w.shape
+    dt = options.init_w.dtype
     if q_w is None:
-        q_w = jnp.zeros((num_actions + n_opt, F), options.init_w.dtype)
-    return Agent(jnp.asarray(q_w), options, jnp.asarray(scale, options.init_w.dtype))
+        q_w = jnp.zeros((num_actions + n_opt, F), dt)
+    osc = None if option_scale is None else jnp.asarray(option_scale, dt)
+    return Agent(jnp.asarray(q_w), options, jnp.asarray(scale, dt), osc)
+
+
+def option_features(task: Task, opts: OptionSet, env, phi) -> jax.Array:
+    """``(n_opt, F_o)``: each option policy's features at ``env`` (the initiation features
+    ``phi`` for every option when the set has no boxes)."""
+    if opts.box_lo is None:
+        return jnp.broadcast_to(phi, (opts.init_w.shape[0],) + phi.shape)
+    if task.policy_features is None or task.observe is None:
+        raise ValueError("an option set with boxes needs a Task with observe and "
+                         "policy_features")
+    from cst_bayes.options.option import local_state
+
+    return jax.vmap(task.policy_features)(local_state(opts, task.observe(env)))
 
 
 def egreedy(values, mask, epsilon, key, last: bool = False):
@@ -184,7 +209,9 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         is_opt = choice >= A
         o = jnp.clip(choice - A, 0, max(n_opt - 1, 0))
         if n_opt > 0:
-            a_opt = egreedy(opts.policy_w[o] @ phi, jnp.ones(A, bool), cfg.option_epsilon, ka)
+            pf = option_features(task, opts, c["env"], phi)          # (n_opt, F_o)
+            a_opt = egreedy(opts.policy_w[o] @ pf[o], jnp.ones(A, bool), cfg.option_epsilon,
+                            ka)
             a = jnp.where(is_opt, a_opt, choice)
         else:
             a = choice
@@ -197,20 +224,22 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         e_opt = c["e_opt"]
         if n_opt > 0:
             # intra-option Q(lambda) of every option whose domain holds s
-            q_now = opts.policy_w @ phi                       # (n_opt, A)
+            q_now = jnp.einsum("oaf,of->oa", opts.policy_w, pf)     # (n_opt, A)
             executing = is_opt & (jnp.arange(n_opt) == o)
             domain = can_initiate(opts, phi) if cfg.intra_option else jnp.zeros(n_opt, bool)
             mask = domain | opts.gestating | executing
             greedy = q_now[:, a] >= jnp.max(q_now, axis=1)
             keep = jnp.where(mask & greedy, cfg.gamma * cfg.option_lam, 0.0)
             e_opt = e_opt * keep[:, None, None]
-            e_opt = e_opt.at[:, a, :].add(jnp.where(mask, 1.0, 0.0)[:, None] * phi[None, :])
+            e_opt = e_opt.at[:, a, :].add(jnp.where(mask, 1.0, 0.0)[:, None] * pf)
             goal2 = in_goal(opts, phi2, done2)
             r_o = r + jnp.where(goal2, cfg.goal_reward, 0.0)
-            nxt = jnp.max(opts.policy_w @ phi2, axis=1)
+            pf2 = option_features(task, opts, env2, phi2)
+            nxt = jnp.max(jnp.einsum("oaf,of->oa", opts.policy_w, pf2), axis=1)
             target = r_o + jnp.where(goal2 | done2, 0.0, cfg.gamma * nxt)
             delta = jnp.where(mask, target - q_now[:, a], 0.0)
-            pw = opts.policy_w + cfg.option_alpha * delta[:, None, None] * e_opt * ag.scale
+            osc = ag.scale if ag.option_scale is None else ag.option_scale
+            pw = opts.policy_w + cfg.option_alpha * delta[:, None, None] * e_opt * osc
             e_opt = jnp.where((goal2 | done2)[:, None, None], 0.0, e_opt)
             opts = opts._replace(policy_w=pw)
             opt_goal = goal2[o]
@@ -233,13 +262,15 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         nc = egreedy(q2, avail2, cfg.epsilon, kc, last=True)
         e_next = e_top * jnp.where(q2[nc] >= jnp.max(q2), cfg.lam * disc, 0.0)
         e_top = jnp.where(term, e_next, c["e_top"])
-        out = {"env": env2, "done": done2, "t": t, "agent": Agent(q_w, opts, ag.scale),
+        out = {"env": env2, "done": done2, "t": t, "agent": Agent(q_w, opts, ag.scale, ag.option_scale),
                "choice": jnp.where(term, nc, choice),
                "phi0": jnp.where(term, phi2, c["phi0"]),
                "R": jnp.where(term, 0.0, R), "k": jnp.where(term, 0, k),
                "disc": jnp.where(term, 1.0, disc), "key": key, "ret": c["ret"] + r,
                "calls": c["calls"] + (term & (nc >= A) & ~done2 & (t < cfg.max_steps)),
-               "e_top": e_top, "e_opt": e_opt}
+               "e_top": e_top, "e_opt": e_opt,
+               "timeouts": c["timeouts"] + timeout.astype(jnp.int32),
+               "prim": c["prim"] + (~is_opt).astype(jnp.int32)}
         if record:
             out["path"] = jax.lax.dynamic_update_slice(
                 c["path"], jnp.broadcast_to(observe(env2), (1,) + c["path"].shape[1:]),
@@ -250,7 +281,8 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
             "choice": choice0, "phi0": phi_init,
             "R": jnp.asarray(0.0, dt), "k": jnp.asarray(0), "disc": jnp.asarray(1.0, dt),
             "key": key, "ret": jnp.asarray(0.0, dt), "calls": (choice0 >= A).astype(jnp.int32),
-            "e_top": jnp.zeros_like(agent.q_w), "e_opt": jnp.zeros_like(agent.options.policy_w)}
+            "e_top": jnp.zeros_like(agent.q_w), "e_opt": jnp.zeros_like(agent.options.policy_w),
+            "timeouts": jnp.asarray(0, jnp.int32), "prim": jnp.asarray(0, jnp.int32)}
     if record:
         o0 = observe(env)
         init["path"] = jnp.broadcast_to(o0, (cfg.max_steps + 1,) + o0.shape)
@@ -261,4 +293,5 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         last = out["path"][out["t"]]
         rows = jnp.arange(cfg.max_steps + 1)[:, None] > out["t"]
         path = jnp.where(rows, last[None, :], out["path"])
-    return EpisodeResult(out["agent"], out["ret"], out["t"], out["done"], out["calls"], path)
+    return EpisodeResult(out["agent"], out["ret"], out["t"], out["done"], out["calls"], path,
+                         out["timeouts"], out["prim"])

@@ -8,6 +8,10 @@ An option set is a pytree of ``n_opt`` options over one feature map ``phi`` (``F
   examples were received");
 * **policy**: linear action values ``policy_w[o] @ phi`` (``(A, F)``), greedy (epsilon-greedy
   while learning), learned online by (intra-option) Q-learning on the option's pseudo-reward;
+  ``phi`` is the initiation set's features, or, when the option set has boxes
+  (``box_lo``/``box_hi``, ``(n_opt, d)``) and the task a policy basis, that basis over the state
+  rescaled to the option's own box (:func:`local_state`): a skill's policy then spends its
+  resolution on the region its segment covers (Section 2.1's per-skill abstraction);
 * **termination**: the option's goal is reached (the initiation set of its ``parent``, the next
   skill toward the task's goal, or the task goal itself for a root, ``parent = -1``), the task
   ends, or the option has run ``budget`` steps (a failure).
@@ -22,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["OptionSet", "make_options", "initiation_probability", "can_initiate", "in_goal",
-           "add_negative"]
+           "add_negative", "local_state"]
 
 
 class OptionSet(NamedTuple):
@@ -37,6 +41,9 @@ class OptionSet(NamedTuple):
         gestating: ``(n_opt,)`` bool: an option in its gestation period (skill chaining,
             Konidaris & Barto 2009b) cannot be chosen yet, but its policy learns, intra-option,
             from every transition (its initiation set is not known yet). False for given skills.
+        box_lo: ``(n_opt, d)`` the lower corner of each policy's state box, or None (the
+            policies read the initiation features).
+        box_hi: ``(n_opt, d)`` its upper corner (``> box_lo``), or None.
     """
 
     init_w: jax.Array
@@ -44,17 +51,24 @@ class OptionSet(NamedTuple):
     parent: jax.Array
     policy_w: jax.Array
     gestating: jax.Array
+    box_lo: jax.Array | None = None
+    box_hi: jax.Array | None = None
 
 
 def make_options(init_w, init_b, parent, num_actions: int, policy_w=None,
-                 gestating=None) -> OptionSet:
+                 gestating=None, box=None, policy_dim: int | None = None) -> OptionSet:
     """An :class:`OptionSet` (policies zero, none gestating, unless given); checks the shapes.
 
+    ``box = (lo, hi)`` (each ``(n_opt, d)``) gives the policies their own state boxes, and
+    ``policy_dim`` the size of their basis (default: the initiation features' ``F``).
+
     Raises:
-        ValueError: inconsistent shapes, or a parent index out of range or equal to the option.
+        ValueError: inconsistent shapes, a box with ``hi <= lo``, or a parent index out of range
+            or equal to the option.
     """
     init_w = jnp.asarray(init_w)
-    n_opt, F = init_w.shape
+    n_opt, F_init = init_w.shape
+    F = F_init if policy_dim is None else int(policy_dim)
     init_b = jnp.asarray(init_b, init_w.dtype).reshape(n_opt)
     parent_np = np.asarray(parent, dtype=np.int32).reshape(n_opt)
     if np.any((parent_np < -1) | (parent_np >= n_opt)) or np.any(parent_np == np.arange(n_opt)):
@@ -68,7 +82,22 @@ def make_options(init_w, init_b, parent, num_actions: int, policy_w=None,
     gest = np.zeros(n_opt, bool) if gestating is None else np.asarray(gestating, bool)
     if gest.shape != (n_opt,):
         raise ValueError(f"gestating must have shape {(n_opt,)}, got {gest.shape}")
-    return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w, jnp.asarray(gest))
+    lo = hi = None
+    if box is not None:
+        lo, hi = (np.asarray(b, float) for b in box)
+        if lo.ndim != 2 or lo.shape[0] != n_opt or hi.shape != lo.shape:
+            raise ValueError(f"box must be two (n_opt={n_opt}, d) arrays, got {lo.shape} and "
+                             f"{hi.shape}")
+        if np.any(hi <= lo):
+            raise ValueError("box: every upper corner must exceed its lower corner")
+        lo, hi = jnp.asarray(lo, init_w.dtype), jnp.asarray(hi, init_w.dtype)
+    return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w, jnp.asarray(gest), lo, hi)
+
+
+def local_state(opts: OptionSet, x) -> jax.Array:
+    """``(n_opt, d)``: the state ``x`` ``(d,)`` rescaled to each option's box, clipped to
+    [0, 1]."""
+    return jnp.clip((x[None, :] - opts.box_lo) / (opts.box_hi - opts.box_lo), 0.0, 1.0)
 
 
 def initiation_probability(opts: OptionSet, phi) -> jax.Array:

@@ -56,7 +56,7 @@ from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_upd
 from cst_bayes.options.fourier import coefficients, features, rate_scale
 
 __all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
-           "scale_state", "skill_data",
+           "scale_state", "skill_data", "tree_order",
            "cst_options", "task_replay", "learn", "AGENTS"]
 
 ORDER = 3
@@ -106,7 +106,11 @@ def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
     def feats(env):
         return features(scale_state(env[0]), C)
 
-    return Task(reset, env_step, feats, int(pinball_map.num_actions), lambda env: env[0]), C
+    def policy_feats(x01):
+        return features(x01, C)
+
+    return Task(reset, env_step, feats, int(pinball_map.num_actions), lambda env: env[0],
+                policy_feats), C
 
 
 def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
@@ -157,21 +161,48 @@ def skill_data(forest, frames: dict[str, Any], sim) -> list[dict[str, Any]]:
     return rows
 
 
+def tree_order(skills: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The skills deepest first, the roots last (stable within a depth).
+
+    The agent breaks ties between equal top-level values in favour of the *last* available
+    choice, so in this order a state where several skills can start (initiation sets overlap
+    where consecutive segments meet, and off the demonstrated paths) starts the skill nearest
+    to the task's goal, the way a chain is executed. Before the top level has learned anything
+    (all values zero) the demonstration order's ties had sent the ball back and forth between
+    two skills whose sets overlap (measured: 2,000 steps of alternating skills 2 and 3 on the
+    fixture tree, docs/options.md).
+    """
+    by_id = {s["id"]: s for s in skills}
+
+    def depth(s):
+        return 0 if s["parent"] is None else 1 + depth(by_id[s["parent"]])
+
+    return sorted(skills, key=lambda s: -depth(s))
+
+
 def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
                 cfg: AgentConfig = AGENT, passes: int = REPLAY_PASSES, pad_to: int | None = None,
-                replay_alpha: float | None = None):
+                replay_alpha: float | None = None, local: bool = True):
     """The option set of one tree: initiation sets fitted on the demonstration data, policies
     initialised by ``passes`` replay episodes; padded with never-available options to
     ``pad_to`` (so trees of different sizes batch together). The replay's learning rate is
     ``replay_alpha`` (default :data:`REPLAY_ALPHA`)."""
     from cst_bayes.trees.skill import fit_initiation
 
+    skills = tree_order(skills)
     ids = [s["id"] for s in skills]
     n = len(skills)
     pad = n if pad_to is None else pad_to
     F = len(C)
     W, b = np.zeros((pad, F)), np.full(pad, -1e6)
     parent = np.full(pad, -1)
+    from cst_bayes.domains.pinball.config import RANGES
+
+    box_lo = np.tile([r[0] for r in RANGES], (pad, 1)).astype(float)
+    box_hi = np.tile([r[1] for r in RANGES], (pad, 1)).astype(float)
+    if local:
+        for i, s in enumerate(skills):
+            box_lo[i], box_hi[i] = skill_box(s)
     for i, s in enumerate(skills):
         clf = fit_initiation(_phi(s["positives"], C), _phi(s["negatives"], C))
         if clf is None:
@@ -180,15 +211,20 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
             W[i], b[i] = clf.coef_[0], clf.intercept_[0]
         parent[i] = -1 if s["parent"] is None else ids.index(s["parent"])
     with jax.enable_x64(True):
-        opts = make_options(jnp.asarray(W), jnp.asarray(b), parent, num_actions)
+        opts = make_options(jnp.asarray(W), jnp.asarray(b), parent, num_actions,
+                            box=(box_lo, box_hi) if local else None)
         parts = []
         for i, s in enumerate(skills):
             tr = s["transitions"]
             is_root = s["parent"] is None
+            if local:
+                ph, ph2 = (_local_phi(tr[k], box_lo[i], box_hi[i], C) for k in ("s", "s2"))
+            else:
+                ph, ph2 = _phi(tr["s"], C), _phi(tr["s2"], C)
             parts.append(Transitions(
-                option=jnp.full(len(tr["a"]), i), phi=jnp.asarray(_phi(tr["s"], C)),
+                option=jnp.full(len(tr["a"]), i), phi=jnp.asarray(ph),
                 action=jnp.asarray(tr["a"]), reward=jnp.asarray(tr["r"]),
-                phi2=jnp.asarray(_phi(tr["s2"], C)),
+                phi2=jnp.asarray(ph2),
                 goal=jnp.asarray(tr["done"] if is_root else tr["end"]),
                 done=jnp.asarray(tr["done"])))
         tr_all = Transitions(*[jnp.concatenate(x) for x in zip(*parts, strict=True)])
@@ -196,6 +232,32 @@ def cst_options(skills: list[dict[str, Any]], C: np.ndarray, num_actions: int,
         opts = replay_options(opts, tr_all, jnp.asarray(rate_scale(C)), rate,
                               cfg.gamma, cfg.goal_reward, passes)
     return opts
+
+
+BOX_PAD = 0.05
+"""A CST option policy's state box: its segment's bounding box (states before and after each
+demonstrated step), widened by this fraction of each variable's declared range per side and
+cut to the declared ranges (docs/options.md: the measurement behind it)."""
+
+
+def skill_box(skill: dict[str, Any], pad: float = BOX_PAD) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` ``(4,)``: the state box of a skill's policy (:data:`BOX_PAD`)."""
+    from cst_bayes.domains.pinball.config import RANGES
+
+    LO = np.array([r[0] for r in RANGES], float)
+    HI = np.array([r[1] for r in RANGES], float)
+    tr = skill["transitions"]
+    X = np.concatenate([tr["s"], tr["s2"]])
+    lo = np.maximum(X.min(axis=0) - pad * (HI - LO), LO)
+    hi = np.minimum(X.max(axis=0) + pad * (HI - LO), HI)
+    return lo, np.maximum(hi, lo + 1e-6 * (HI - LO))
+
+
+def _local_phi(states: np.ndarray, lo, hi, C: np.ndarray) -> np.ndarray:
+    with jax.enable_x64(True):
+        lo_, hi_ = jnp.asarray(lo), jnp.asarray(hi)
+        f = jax.vmap(lambda s: features(jnp.clip((s - lo_) / (hi_ - lo_), 0.0, 1.0), C))
+        return np.asarray(f(jnp.asarray(states, float)))
 
 
 CHAIN = ChainConfig(max_options=8, gestation=10, window=100, max_negatives=200)
