@@ -262,7 +262,8 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
         nc = egreedy(q2, avail2, cfg.epsilon, kc, last=True)
         e_next = e_top * jnp.where(q2[nc] >= jnp.max(q2), cfg.lam * disc, 0.0)
         e_top = jnp.where(term, e_next, c["e_top"])
-        out = {"env": env2, "done": done2, "t": t, "agent": Agent(q_w, opts, ag.scale, ag.option_scale),
+        out = {"env": env2, "done": done2, "t": t,
+               "agent": Agent(q_w, opts, ag.scale, ag.option_scale),
                "choice": jnp.where(term, nc, choice),
                "phi0": jnp.where(term, phi2, c["phi0"]),
                "R": jnp.where(term, 0.0, R), "k": jnp.where(term, 0, k),

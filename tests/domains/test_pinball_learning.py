@@ -11,10 +11,18 @@ import numpy as np
 import pytest
 
 from cst_bayes.domains.pinball.figure11 import load_trees
-from cst_bayes.domains.pinball.learning import AGENT, cst_options, pinball_task, scale_state
+from cst_bayes.domains.pinball.learning import (
+    AGENT,
+    cst_options,
+    pinball_task,
+    scale_state,
+    skill_box,
+    tree_order,
+)
 from cst_bayes.domains.pinball.maps import load_map
 from cst_bayes.domains.pinball.sim import Pinball
 from cst_bayes.options import can_initiate, in_goal
+from cst_bayes.options.agent import option_features
 from cst_bayes.options.fourier import features
 
 TREES = Path(__file__).parent.parent / "fixtures" / "pinball_trees"
@@ -44,6 +52,7 @@ def test_skill_data_covers_each_demonstration_once(setup):
 def test_initiation_sets_hold_their_segments_and_goals_chain(setup):
     m, sim, (skills,) = setup
     task, C = pinball_task(m)
+    skills = tree_order(skills)  # the options' order
     with jax.enable_x64(True):
         opts = cst_options(skills, C, 5, AGENT, passes=10)
         f = jax.vmap(lambda s: features(scale_state(s), C))
@@ -61,10 +70,55 @@ def test_initiation_sets_hold_their_segments_and_goals_chain(setup):
                 assert goal.mean() >= 0.5, (s["id"], goal)
         # replay gave the policies values: the demonstrated action's value is positive (the goal
         # bonus reached back) at most demonstrated states of each skill
+        pf = jax.vmap(lambda x: option_features(task, opts, (x, False), features(
+            scale_state(x), C)))
         for i, s in enumerate(skills):
             tr = s["transitions"]
-            q = np.asarray(jnp.einsum("af,nf->na", opts.policy_w[i], f(jnp.asarray(tr["s"]))))
+            q = np.asarray(jnp.einsum("af,nf->na", opts.policy_w[i],
+                                      pf(jnp.asarray(tr["s"]))[:, i]))
             assert (q[np.arange(len(q)), tr["a"]] > 0).mean() > 0.5
+
+
+def test_skills_are_ordered_deepest_first_and_roots_last(setup):
+    _, _, (skills,) = setup
+    ordered = tree_order(skills)
+    by_id = {s["id"]: s for s in skills}
+
+    def depth(s):
+        return 0 if s["parent"] is None else 1 + depth(by_id[s["parent"]])
+
+    d = [depth(s) for s in ordered]
+    assert sorted(s["id"] for s in ordered) == sorted(by_id)
+    assert d == sorted(d, reverse=True) and d[-1] == 0 and d[0] > 0
+
+
+def test_policy_boxes_hold_their_segments_and_fit_the_demonstrations_better(setup):
+    """Each CST policy reads the Fourier basis over its own segment's box. Every demonstrated
+    state of a skill lies inside its box, and after the same 10 replay passes the greedy action
+    equals the demonstrated one more often than with the whole-table basis (fixture tree,
+    deterministic replay; measured 0.73-1.0 per skill against 0.61-1.0; the claim tested is the
+    mean over skills)."""
+    m, _, (skills,) = setup
+    task, C = pinball_task(m)
+    skills = tree_order(skills)
+    with jax.enable_x64(True):
+        match = {}
+        for local in (True, False):
+            opts = cst_options(skills, C, 5, AGENT, local=local)
+            pf = jax.vmap(lambda x, o=opts: option_features(task, o, (x, False), features(
+                scale_state(x), C)))
+            rates = []
+            for i, s in enumerate(skills):
+                tr = s["transitions"]
+                if local:
+                    lo, hi = skill_box(s)
+                    np.testing.assert_allclose(np.asarray(opts.box_lo[i]), lo)
+                    assert np.all(tr["s"] >= lo) and np.all(tr["s"] <= hi)
+                q = np.asarray(jnp.einsum("af,nf->na", opts.policy_w[i],
+                                          pf(jnp.asarray(tr["s"]))[:, i]))
+                rates.append(float(np.mean(q.argmax(axis=1) == tr["a"])))
+            match[local] = np.mean(rates)
+    assert match[True] > match[False], match
 
 
 @pytest.mark.slow

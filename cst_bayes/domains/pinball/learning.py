@@ -34,10 +34,19 @@ in their text, which is not in our corpus; the values are our choices (docs/opti
 table and the measurements behind it): gamma = 1; Watkins traces lambda = 0.9 at both levels
 (on pynball-rl's easy map a flat learner with traces reached the hole in 80% of episodes 36-40,
 58% without); rates 0.001 with the Fourier per-function scaling ``1 / ||c||`` (with traces the
-effective step is about half way to the target); epsilon = 0.01 at both levels; option budget
-100 steps, about 1.5 times the longest demonstrated segment (69 steps); an option's
+effective step is about half way to the target); epsilon = 0.01 at both levels; an option's
 pseudo-reward on reaching its goal +10,000, the hole's reward; initiation-set step 0.5 per new
 negative; replay at :data:`REPLAY_ALPHA` = 0.01 (0.001 left the values far below the bonus).
+The option budget is 70 steps, the longest demonstrated segment (69) rounded up: every
+demonstrated execution fits, and a failing option hands control back early (budget 100 reached
+the hole in 34% of capped episodes, 70 and 40 in 46-49%, docs/options.md).
+
+**CST option policies read their own box** (:func:`skill_box`): the same order-3 Fourier basis,
+but over the state rescaled to the bounding box of the skill's demonstrated segment (widened by
+:data:`BOX_PAD` of each range), so a policy's resolution is spent where its skill acts, as each
+skill has its own abstraction in CST. The initiation sets and the top level keep the whole-table
+basis (the merge basis). Skill-chaining options keep the whole-table basis for their policies:
+their region is not known while they gestate.
 """
 
 from __future__ import annotations
@@ -63,7 +72,7 @@ ORDER = 3
 """Fourier order of every linear function here (the merge basis, 256 functions)."""
 
 AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
-                    option_epsilon=0.01, budget=100, max_steps=2000, goal_reward=10_000.0,
+                    option_epsilon=0.01, budget=70, max_steps=2000, goal_reward=10_000.0,
                     negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True)
 """The learners' settings (module docstring)."""
 
