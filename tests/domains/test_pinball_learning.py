@@ -180,10 +180,11 @@ def test_learn_cli_help_and_bad_arguments(tmp_path, capsys):
 def test_cst_beats_flat_around_episode_10(setup):
     """The fixture tree's CST agent against the flat agent, 10 runs x 10 episodes, cap 2000,
     seed 0: CST's mean return over episodes 6-10 is higher, by a one-sided Welch t-test at
-    alpha = 0.05 (false-alarm rate 5% if the two agents were equally good). Measured on seeds
-    0-5: p = 0.002, 0.0009, 0.014, 0.0008, 0.0006, 0.012 (6 of 6 pass); at episode 10 alone the
-    test is too weak (p from 0.013 to 0.22), so the window is episodes 6-10. This checks the
-    options' head start, not learning: neither agent improves in 10 episodes."""
+    alpha = 0.05 (false-alarm rate 5% if the two agents were equally good). Measured with the
+    current settings (20-episode runs, same first 10 episodes) on seeds 0-3: p = 0.0002,
+    0.0001, 0.001, 0.0009 (4 of 4 pass); at episode 10 alone p = 0.009, 0.0004, 0.11, 0.002,
+    so the window is episodes 6-10 (the second version's p-values on seeds 0-5 were 0.0006 to
+    0.014, docs/options.md)."""
     from scipy import stats
 
     from cst_bayes.domains.pinball.learning import learn

@@ -83,9 +83,16 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
               "pre_learned": "Pre-learned skills", "flat": "Flat (no options)",
               "replay_chaining": "Replay, then skill chaining"}
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    for name, mean in curves.items():
+    names = list(curves)
+    for k, name in enumerate(names):
+        mean = curves[name]
         x = np.arange(1, len(mean) + 1)
-        ax.plot(x, mean, label=labels.get(name, name))
+        label = labels.get(name, name)
+        # a curve drawn under a later, identical one would vanish: say so in the legend
+        same = [labels.get(n, n) for n in names[k + 1:] if np.array_equal(curves[n], mean)]
+        if same:
+            label += f" (= {same[-1]}, drawn over it)"
+        ax.plot(x, mean, label=label)
         ax.fill_between(x, mean - bands[name], mean + bands[name], alpha=0.25)
     ax.set_xlabel("Episode")
     ax.set_ylabel("Return")

@@ -73,7 +73,8 @@ ORDER = 3
 
 AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     option_epsilon=0.01, budget=70, max_steps=2000, goal_reward=10_000.0,
-                    negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True)
+                    negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True,
+                    primitives=False)
 """The learners' settings (module docstring)."""
 
 REPLAY_ALPHA = 0.01
