@@ -30,6 +30,10 @@ at a state starts a skill rather than pushing the ball away from it). Then:
   ``budget`` steps; a timed-out option's start state becomes a new negative example of its
   initiation set (:func:`~cst_bayes.options.option.add_negative`), as in skill chaining.
 
+**Policy features**: an option's action values read the task's features ``phi(s)``, or, for an
+option set with state boxes, ``task.policy_features`` of the state rescaled to each option's
+box (:func:`option_features`; the boxes are data, so runs with different trees batch together).
+
 Each gradient step uses ``alpha * rate_scale`` per feature (``1 / ||c||`` for the Fourier basis,
 :func:`~cst_bayes.options.fourier.rate_scale`; ones for a tabular basis).
 

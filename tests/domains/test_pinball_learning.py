@@ -195,3 +195,22 @@ def test_cst_beats_flat_around_episode_10(setup):
     flat = res["returns"]["flat"][:, 5:10].mean(axis=1)
     p = stats.ttest_ind(cst, flat, equal_var=False, alternative="greater").pvalue
     assert p < 0.05, (cst.mean(), flat.mean(), p)
+
+
+@pytest.mark.slow
+def test_cst_agents_learn(setup):
+    """The CST agent improves: 20 runs x 20 episodes, cap 2000, seed 0; each run's mean return
+    over episodes 11-20 against its own over episodes 1-5, one-sided paired t-test at alpha =
+    0.05 (false-alarm rate 5% if nothing were learned). With 10 runs the test passed on 4 of 6
+    seeds (p = 0.029, 0.0027, 0.043, 0.2, 0.11, 0.0034; the mean gain was positive on all 6:
+    +2,016 to +6,474), hence 20 runs: p = 0.0069, 8.5e-05, 0.0061 on seeds 0-2. The second
+    version of the agent did not pass this (its returns over 40 episodes did not rise)."""
+    from scipy import stats
+
+    from cst_bayes.domains.pinball.learning import learn
+
+    m, sim, trees = setup
+    c = learn(["cst"], 20, 20, trees, m, seed=0, cfg=AGENT)["returns"]["cst"]
+    late, early = c[:, 10:20].mean(axis=1), c[:, 0:5].mean(axis=1)
+    p = stats.ttest_rel(late, early, alternative="greater").pvalue
+    assert p < 0.05, (early.mean(), late.mean(), p)
