@@ -81,3 +81,45 @@ def test_the_learned_stop_compares_the_two_skills(p_cur, p_next, relative, absol
     row = {"s": 0.0}
     assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "relative") is relative
     assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "absolute") is absolute
+
+
+class _Fitted:
+    """A stand-in for a fitted skill: only its letter index matters to the chain."""
+
+    def __init__(self, k: int) -> None:
+        self.id = k
+
+
+def test_replay_chain_hands_each_skill_to_the_next(monkeypatch) -> None:
+    """``replay_chain`` runs a-f in order from one start, each skill stopped by its
+    successor's classifier (f by the press), ends a trial at the first skill that does not
+    terminate, and reports per trial how many skills completed; the learned and the goal
+    stops are separate rollouts. The execution is scripted (which skill fails in which
+    trial), so the bookkeeping is checked exactly."""
+    from cst_bayes.domains.corridor import replay
+
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 8, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(None, None, rows)] * 2
+    monkeypatch.setattr(replay, "fit_skill", lambda k, *a, **kw: _Fitted(k))
+    starts: list[int] = []
+    monkeypatch.setattr(replay, "_start", lambda sim, k, frame, row, rng: starts.append(k))
+    # trial t of each kind fails at skill FAIL[t] (6: none fails)
+    fail = [6, 2, 0, 5, 6]
+    calls: list[tuple[str, int | None, bool, int]] = []
+
+    def execute(sim, skill, stop, letter, max_steps, learned, rule="relative"):
+        trial = sum(1 for c in calls if c[0] == "a" and c[2] == learned) - (letter != "a")
+        calls.append((letter, None if stop is None else stop.id, learned, max_steps))
+        assert stop is None if letter == "f" else stop.id == skill.id + 1
+        return "abcdef".index(letter) != fail[trial]
+
+    monkeypatch.setattr(replay, "_execute", execute)
+    out = replay.replay_chain(data, corridor_config(), trials=len(fail), seed=0)
+    assert out["learned"]["reached"] == fail and out["goal"]["reached"] == fail
+    assert out["learned"]["rate"] == out["goal"]["rate"] == 2 / 5
+    assert starts == [0] * 2 * len(fail)  # every trial starts at a's start, none mid-chain
+    # each trial ran its skills in order up to and including the one that failed
+    learned = [c[0] for c in calls if c[2]]
+    assert "".join(learned) == "abcdef" + "abc" + "a" + "abcdef" + "abcdef"
+    assert {c[3] for c in calls} == {2 * 8 + 16}  # timeout: twice the longest segment + 2 s

@@ -64,12 +64,14 @@ pressed the panel.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from cst_bayes.domains.corridor.experiment import IDLE_ACTION
 from cst_bayes.domains.corridor.operator import DOOR_STANDOFF, PANEL_STANDOFF
 from cst_bayes.domains.corridor.sensing import feature_columns
 from cst_bayes.domains.corridor.sim import Corridor
@@ -103,7 +105,9 @@ def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
-              seed: int = 0):
+              seed: int = 0, drop_idle: bool = False, follow: int | None = 0,
+              rule: str = "relative", ranges: str = "declared",
+              init_ranges: str = "declared"):
     """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
 
     Args:
@@ -115,9 +119,9 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
     Returns:
         The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns).
     """
-    from cst_bayes.trees.skill import Skill
+    from cst_bayes.trees.skill import Skill, _features, fit_policy, policy_basis
 
-    inside, outside, acts = [], [], []
+    inside, outside, acts, policy_states, every = [], [], [], [], []
     abstraction = None
     for demo, frame, row in data:
         seg = _segments(row["raw"])[letter]
@@ -127,13 +131,67 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         mask[seg["start"]:seg["end"]] = True
         inside.append(states[mask])
         outside.append(states[~mask])
-        cols = _action_columns(abstraction)
-        acts.append(frame[cols].to_numpy(float)[mask])
+        a = frame[_action_columns(abstraction)].to_numpy(float)[mask]
+        keep = ~np.all(np.abs(a) <= IDLE_ACTION, axis=1) if drop_idle else np.ones(len(a), bool)
+        acts.append(a[keep])
+        every.append(a)
+        policy_states.append(states[mask][keep])
+    init_abs = abstraction
+    if init_ranges == "visited":
+        from abstractions.fourier import Fourier
+
+        xa = np.concatenate(inside + outside)
+        init_abs = Fourier(abstraction.name, list(abstraction.columns), abstraction.motor,
+                           order=abstraction.order,
+                           ranges=[[float(lo), float(hi)] for lo, hi in zip(xa.min(0), xa.max(0))],
+                           clip=True)
+    skill = Skill.fit(letter, init_abs, np.concatenate(inside), np.concatenate(outside),
+                      seed=seed)
+    if follow != 0 and letter + 1 < len(LETTERS):
+        stop = fit_skill(letter + 1, data, library, seed=seed, drop_idle=drop_idle,
+                         follow=0, init_ranges=init_ranges) if follow is None else None
+        for demo, frame, row in data:
+            seg, nxt = _segments(row["raw"])[letter:letter + 2]
+            lag = (_handover_lag(skill, stop, demo, seg["end"], nxt["end"], rule)
+                   if follow is None else min(follow, nxt["end"] - seg["end"]))
+            span = slice(seg["end"], seg["end"] + lag)
+            a = frame[_action_columns(abstraction)].to_numpy(float)[span]
+            keep = ~np.all(np.abs(a) <= IDLE_ACTION, axis=1) if drop_idle else np.ones(len(a), bool)
+            acts.append(a[keep])
+            policy_states.append(demo.states(list(abstraction.columns))[span][keep])
+            LAGS.append((LETTERS[letter], demo.name, lag, int(keep.sum())))
     acts = np.concatenate(acts)
-    skill = Skill.fit(letter, abstraction, np.concatenate(inside), np.concatenate(outside),
-                      acts, tuple(_action_columns(abstraction)), seed=seed)
-    object.__setattr__(skill, "action_range", (acts.min(axis=0), acts.max(axis=0)))
+    basis = policy_basis(abstraction, 5)
+    xs = np.concatenate(policy_states)
+    if ranges == "visited":
+        from abstractions.fourier import Fourier
+
+        basis = Fourier(abstraction.name, list(abstraction.columns), abstraction.motor, order=5,
+                        ranges=[[float(lo), float(hi)] for lo, hi in zip(xs.min(0), xs.max(0))],
+                        clip=True)
+    policy = fit_policy(_features(basis, xs), acts, seed=seed)
+    skill = dataclasses.replace(skill, policy=policy, policy_abstraction=basis,
+                                actions=tuple(_action_columns(abstraction)))
+    every = np.concatenate(every)
+    object.__setattr__(skill, "action_range", (every.min(axis=0), every.max(axis=0)))
     return skill
+
+
+LAGS: list = []
+
+
+def _handover_lag(skill, stop, demo, end: int, next_end: int, rule: str) -> int:
+    """Steps after a demonstrated boundary until the learned stop, on the demonstration's own
+    states, has claimed two in a row (the steps a replay acts on past the boundary)."""
+    cur = demo.states(list(skill.abstraction.columns))[end:next_end]
+    nxt = demo.states(list(stop.abstraction.columns))[end:next_end]
+    p_cur = skill.initiation_probability(cur)
+    p_next = stop.initiation_probability(nxt)
+    fires = p_next > (0.5 if rule == "absolute" else p_cur)
+    for t in range(1, len(fires)):
+        if fires[t - 1] and fires[t]:
+            return t - 1
+    return len(fires)
 
 
 def _action_columns(abstraction) -> list[str]:
@@ -209,14 +267,15 @@ def _hands_over(skill, stop, row: dict[str, float], rule: str) -> bool:
     (probability above 0.5); ``"relative"``: its probability exceeds the current skill's own
     initiation probability at the state.
     """
-    if rule not in ("absolute", "relative"):
+    if rule not in ("absolute", "relative", "both"):
         raise ValueError(f"rule must be 'absolute' or 'relative', got {rule!r}")
     nxt = np.array([[row[c] for c in stop.abstraction.columns]])
     p_next = float(stop.initiation_probability(nxt)[0])
     if rule == "absolute":
         return p_next > 0.5
     cur = np.array([[row[c] for c in skill.abstraction.columns]])
-    return p_next > float(skill.initiation_probability(cur)[0])
+    p_cur = float(skill.initiation_probability(cur)[0])
+    return p_next > (max(p_cur, 0.5) if rule == "both" else p_cur)
 
 
 def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
@@ -266,7 +325,8 @@ def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
 
 def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                  trials: int = 10, seed: int = 0,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[str], None] | None = None,
+                 fit_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """How many demonstrations each skill needs to replay ``TARGET_RATE`` of ``trials`` times.
 
     Args:
@@ -292,6 +352,8 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     if not data:
         return {"demos_needed": {}, "rates": {}, "curve": {}, "note": "no demonstration "
                 "segmented into a-f: nothing to replay"}
+    opts = dict(fit_options or {})
+    rule = opts.get("rule", "relative")
     with Corridor(seed=seed) as sim:
         for k, letter in enumerate(LETTERS):
             curve[letter], g_curve[letter] = [], []
@@ -299,14 +361,15 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             longest = max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                           for _, _, r in data)
             for n in range(1, len(data) + 1):
-                skill = fit_skill(k, data[:n], library, seed=seed)
-                stop = fit_skill(k + 1, data[:n], library, seed=seed) if k < 5 else None
+                skill = fit_skill(k, data[:n], library, seed=seed, **opts)
+                stop = fit_skill(k + 1, data[:n], library, seed=seed, **opts) if k < 5 else None
                 rng = np.random.default_rng([seed, k, n])
                 wins = goals = 0
                 for _ in range(trials):
                     _, frame, row = data[int(rng.integers(len(data)))]
                     _start(sim, k, frame, row, rng)
-                    won, reached = replay_skill(sim, skill, stop, letter, 2 * longest + 16)
+                    won, reached = replay_skill(sim, skill, stop, letter, 2 * longest + 16,
+                                                rule=rule)
                     wins, goals = wins + won, goals + reached
                 if needed[letter] is None:
                     curve[letter].append(wins / trials)
@@ -373,7 +436,8 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
 
 def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                  trials: int = 10, seed: int = 0,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[str], None] | None = None,
+                 fit_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Replay the whole chain a-f from perturbed starts, each skill handing over to the next.
 
     The six skills are fitted from all of ``data``; each trial puts the robot down at a
@@ -390,7 +454,9 @@ def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     """
     say = progress or (lambda msg: None)
     library = config.build_library().with_options(order=config.merge_settings.order)
-    skills = [fit_skill(k, data, library, seed=seed) for k in range(len(LETTERS))]
+    opts = dict(fit_options or {})
+    rule = opts.get("rule", "relative")
+    skills = [fit_skill(k, data, library, seed=seed, **opts) for k in range(len(LETTERS))]
     longest = [max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                    for _, _, r in data) for k in range(len(LETTERS))]
     out: dict[str, Any] = {"trials": trials, "demonstrations": len(data)}
@@ -405,7 +471,7 @@ def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                 for k, letter in enumerate(LETTERS):
                     stop = skills[k + 1] if k + 1 < len(skills) else None
                     if not _execute(sim, skills[k], stop, letter, 2 * longest[k] + 16,
-                                    learned=kind == "learned"):
+                                    learned=kind == "learned", rule=rule):
                         break
                     done = k + 1
                 reached.append(done)
