@@ -123,3 +123,45 @@ def test_replay_chain_hands_each_skill_to_the_next(monkeypatch) -> None:
     learned = [c[0] for c in calls if c[2]]
     assert "".join(learned) == "abcdef" + "abc" + "a" + "abcdef" + "abcdef"
     assert {c[3] for c in calls} == {2 * 8 + 16}  # timeout: twice the longest segment + 2 s
+
+
+class _Demo:
+    """The part of a Demonstration that ``fit_skill`` reads."""
+
+    def __init__(self, frame) -> None:
+        self.frame = frame
+
+    def states(self, columns):
+        return self.frame[list(columns)].to_numpy(float)
+
+
+def test_policies_leave_out_idle_steps_and_span_the_visited_states() -> None:
+    """A c segment whose first 4 steps are idle (the operator standing, as in every
+    demonstrated c): the policy is fitted to the moving steps only, so at the idle states it
+    drives on (v = 10, the only demonstrated moving command) instead of standing; with the
+    idle steps kept it is pulled toward 0 there. The basis spans the moving steps' states,
+    and the actions are still clipped to the whole demonstrated range (0 included)."""
+    import pandas as pd
+
+    from cst_bayes.domains.corridor.replay import fit_skill
+
+    t = np.arange(60, dtype=float)
+    frame = pd.DataFrame({"torso_orange_dist": 200.0 - 2.0 * t,
+                          "torso_orange_angle": 0.1 * np.sin(t / 5.0),
+                          "act_v": 10.0, "act_w": 0.1})
+    frame.loc[20:23, ["act_v", "act_w"]] = 0.0  # c is steps 20-29
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 10, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(_Demo(frame), frame, rows)]
+    library = corridor_config().build_library().with_options(order=5)
+    idle_states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()[20:24]
+    new = fit_skill(2, data, library)
+    old = fit_skill(2, data, library, drop_idle=False, basis="declared")
+    assert np.allclose(new.act(idle_states)[:, 0], 10.0, atol=0.05)
+    assert np.all(old.act(idle_states)[:, 0] < 9.0)
+    moving = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()[24:30]
+    assert new.policy_abstraction.ranges[0] == (moving[:, 0].min(), moving[:, 0].max())
+    assert np.allclose(new.action_range[0], [0.0, 0.0]) and np.allclose(new.action_range[1],
+                                                                           [10.0, 0.1])
+    with pytest.raises(ValueError, match="basis"):
+        fit_skill(2, data, library, basis="wide")

@@ -89,7 +89,7 @@ from cst_bayes.domains.corridor.world import (
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
-           "succeeded", "demos_needed", "replay_chain"]
+           "succeeded", "demos_needed", "replay_chain", "visited_basis"]
 
 TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
 """Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
@@ -104,24 +104,75 @@ def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if not (r["transient"] or r["wait"])]
 
 
+def visited_basis(abstraction, states: np.ndarray, order: int = 5):
+    """The policy basis: ``abstraction``'s Fourier basis of ``order`` over the ranges
+    ``states`` visit (each column's min to max), states outside clipped to them.
+
+    The abstraction's declared ranges (``[-2D, 2D]`` cm and ``[-2 pi, 2 pi]``, chosen for the
+    1st-order segmentation basis, see :mod:`.config`) put every state a skill visits in about
+    a tenth of each axis, where the 5th-order basis functions are nearly collinear: the ridge
+    fit then needs coefficients of 1e3-1e5 and a penalty of 1e-10 (what the cross-validation
+    picks), and between and beyond the demonstrated curves it is unconstrained. Over the
+    visited ranges the same basis spans the skill's own domain (as the Fourier basis is meant
+    to, Konidaris et al. 2011), and a state outside it is clipped to the boundary, so the
+    policy continues the demonstrated action at the edge of its data instead of extrapolating
+    the polynomial. A column that does not vary is given a range of +-0.5 around its value.
+
+    >>> from cst_bayes.domains.corridor.config import corridor_config
+    >>> lib = corridor_config().build_library()
+    >>> b = visited_basis(lib["torso-orange"], np.array([[70.0, 0.0], [160.0, 0.2]]))
+    >>> b.ranges, b.order, b.clip
+    (((70.0, 160.0), (0.0, 0.2)), 5, True)
+    """
+    lo, hi = np.min(states, axis=0), np.max(states, axis=0)
+    flat = hi - lo < 1e-9
+    lo, hi = np.where(flat, lo - 0.5, lo), np.where(flat, hi + 0.5, hi)
+    ranges = [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
+    return abstraction.with_options(order=int(order), clip=True, ranges=ranges)
+
+
 def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
-              seed: int = 0, drop_idle: bool = False, follow: int | None = 0,
-              rule: str = "relative", ranges: str = "declared",
-              init_ranges: str = "declared"):
+              seed: int = 0, drop_idle: bool = True, basis: str = "visited"):
     """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
+
+    The initiation classifier is the tree's (:meth:`~cst_bayes.trees.skill.Skill.fit`: the
+    segments' states against every other demonstration state, on the merge basis). The policy
+    is the ridge regression of Section 6.1 (5th-order Fourier basis, lambda by 10-fold shuffled
+    cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) with two choices of its
+    training data and basis (see docs/corridor.md for the measurements):
+
+    * ``drop_idle``: the steps at which every commanded action is zero (the operator standing
+      still, :data:`~.experiment.IDLE_ACTION`) are left out of the regression. They are
+      footnote 7's "robot did nothing" (the rule that already makes idle *segments* wait
+      skills); inside a segment they are the 1-7 steps at the start of c (the door still
+      swinging, the end of a pause) and the operator's settling steps before a turn or a
+      press. A policy that is a function of the state cannot both stand and move at one
+      state, and the fit put a rest point there: with every seed-0 demonstration, c's policy
+      did not move from 6 of 10 perturbed starts. Their states stay in the initiation set.
+    * ``basis``: ``"visited"`` fits the policy over :func:`visited_basis` (the ranges the
+      policy's training states visit); ``"declared"`` over the abstraction's declared
+      ranges (the tree's default).
 
     Args:
         letter: 0-5.
         data: ``(demonstration, frame, summary row)`` triples.
         library: the merge-basis library (its abstractions give the features).
         seed: shuffles the cross-validation folds.
+        drop_idle: leave the idle steps out of the policy's regression.
+        basis: ``"visited"`` or ``"declared"``: the ranges of the policy's Fourier basis.
 
     Returns:
-        The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns).
+        The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns),
+        with ``action_range``, the range of every action demonstrated in its segments.
+
+    Raises:
+        ValueError: ``basis`` is neither.
     """
     from cst_bayes.trees.skill import Skill, _features, fit_policy, policy_basis
 
-    inside, outside, acts, policy_states, every = [], [], [], [], []
+    if basis not in ("visited", "declared"):
+        raise ValueError(f"basis must be 'visited' or 'declared', got {basis!r}")
+    inside, outside, every, kept_states, kept_actions = [], [], [], [], []
     abstraction = None
     for demo, frame, row in data:
         seg = _segments(row["raw"])[letter]
@@ -131,67 +182,22 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         mask[seg["start"]:seg["end"]] = True
         inside.append(states[mask])
         outside.append(states[~mask])
-        a = frame[_action_columns(abstraction)].to_numpy(float)[mask]
-        keep = ~np.all(np.abs(a) <= IDLE_ACTION, axis=1) if drop_idle else np.ones(len(a), bool)
-        acts.append(a[keep])
-        every.append(a)
-        policy_states.append(states[mask][keep])
-    init_abs = abstraction
-    if init_ranges == "visited":
-        from abstractions.fourier import Fourier
-
-        xa = np.concatenate(inside + outside)
-        init_abs = Fourier(abstraction.name, list(abstraction.columns), abstraction.motor,
-                           order=abstraction.order,
-                           ranges=[[float(lo), float(hi)] for lo, hi in zip(xa.min(0), xa.max(0))],
-                           clip=True)
-    skill = Skill.fit(letter, init_abs, np.concatenate(inside), np.concatenate(outside),
+        acts = frame[_action_columns(abstraction)].to_numpy(float)[mask]
+        every.append(acts)
+        keep = (~np.all(np.abs(acts) <= IDLE_ACTION, axis=1) if drop_idle
+                else np.ones(len(acts), bool))
+        kept_states.append(states[mask][keep])
+        kept_actions.append(acts[keep])
+    skill = Skill.fit(letter, abstraction, np.concatenate(inside), np.concatenate(outside),
                       seed=seed)
-    if follow != 0 and letter + 1 < len(LETTERS):
-        stop = fit_skill(letter + 1, data, library, seed=seed, drop_idle=drop_idle,
-                         follow=0, init_ranges=init_ranges) if follow is None else None
-        for demo, frame, row in data:
-            seg, nxt = _segments(row["raw"])[letter:letter + 2]
-            lag = (_handover_lag(skill, stop, demo, seg["end"], nxt["end"], rule)
-                   if follow is None else min(follow, nxt["end"] - seg["end"]))
-            span = slice(seg["end"], seg["end"] + lag)
-            a = frame[_action_columns(abstraction)].to_numpy(float)[span]
-            keep = ~np.all(np.abs(a) <= IDLE_ACTION, axis=1) if drop_idle else np.ones(len(a), bool)
-            acts.append(a[keep])
-            policy_states.append(demo.states(list(abstraction.columns))[span][keep])
-            LAGS.append((LETTERS[letter], demo.name, lag, int(keep.sum())))
-    acts = np.concatenate(acts)
-    basis = policy_basis(abstraction, 5)
-    xs = np.concatenate(policy_states)
-    if ranges == "visited":
-        from abstractions.fourier import Fourier
-
-        basis = Fourier(abstraction.name, list(abstraction.columns), abstraction.motor, order=5,
-                        ranges=[[float(lo), float(hi)] for lo, hi in zip(xs.min(0), xs.max(0))],
-                        clip=True)
-    policy = fit_policy(_features(basis, xs), acts, seed=seed)
-    skill = dataclasses.replace(skill, policy=policy, policy_abstraction=basis,
+    xs, ys = np.concatenate(kept_states), np.concatenate(kept_actions)
+    pb = visited_basis(abstraction, xs) if basis == "visited" else policy_basis(abstraction, 5)
+    skill = dataclasses.replace(skill, policy=fit_policy(_features(pb, xs), ys, seed=seed),
+                                policy_abstraction=pb,
                                 actions=tuple(_action_columns(abstraction)))
     every = np.concatenate(every)
     object.__setattr__(skill, "action_range", (every.min(axis=0), every.max(axis=0)))
     return skill
-
-
-LAGS: list = []
-
-
-def _handover_lag(skill, stop, demo, end: int, next_end: int, rule: str) -> int:
-    """Steps after a demonstrated boundary until the learned stop, on the demonstration's own
-    states, has claimed two in a row (the steps a replay acts on past the boundary)."""
-    cur = demo.states(list(skill.abstraction.columns))[end:next_end]
-    nxt = demo.states(list(stop.abstraction.columns))[end:next_end]
-    p_cur = skill.initiation_probability(cur)
-    p_next = stop.initiation_probability(nxt)
-    fires = p_next > (0.5 if rule == "absolute" else p_cur)
-    for t in range(1, len(fires)):
-        if fires[t - 1] and fires[t]:
-            return t - 1
-    return len(fires)
 
 
 def _action_columns(abstraction) -> list[str]:
@@ -267,15 +273,14 @@ def _hands_over(skill, stop, row: dict[str, float], rule: str) -> bool:
     (probability above 0.5); ``"relative"``: its probability exceeds the current skill's own
     initiation probability at the state.
     """
-    if rule not in ("absolute", "relative", "both"):
+    if rule not in ("absolute", "relative"):
         raise ValueError(f"rule must be 'absolute' or 'relative', got {rule!r}")
     nxt = np.array([[row[c] for c in stop.abstraction.columns]])
     p_next = float(stop.initiation_probability(nxt)[0])
     if rule == "absolute":
         return p_next > 0.5
     cur = np.array([[row[c] for c in skill.abstraction.columns]])
-    p_cur = float(skill.initiation_probability(cur)[0])
-    return p_next > (max(p_cur, 0.5) if rule == "both" else p_cur)
+    return p_next > float(skill.initiation_probability(cur)[0])
 
 
 def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
@@ -353,7 +358,7 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
         return {"demos_needed": {}, "rates": {}, "curve": {}, "note": "no demonstration "
                 "segmented into a-f: nothing to replay"}
     opts = dict(fit_options or {})
-    rule = opts.get("rule", "relative")
+    rule = opts.pop("rule", "relative")
     with Corridor(seed=seed) as sim:
         for k, letter in enumerate(LETTERS):
             curve[letter], g_curve[letter] = [], []
@@ -455,7 +460,7 @@ def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     say = progress or (lambda msg: None)
     library = config.build_library().with_options(order=config.merge_settings.order)
     opts = dict(fit_options or {})
-    rule = opts.get("rule", "relative")
+    rule = opts.pop("rule", "relative")
     skills = [fit_skill(k, data, library, seed=seed, **opts) for k in range(len(LETTERS))]
     longest = [max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                    for _, _, r in data) for k in range(len(LETTERS))]
