@@ -135,12 +135,14 @@ class _Demo:
         return self.frame[list(columns)].to_numpy(float)
 
 
-def test_policies_leave_out_idle_steps_and_span_the_visited_states() -> None:
-    """A c segment whose first 4 steps are idle (the operator standing, as in every
-    demonstrated c): the policy is fitted to the moving steps only, so at the idle states it
-    drives on (v = 10, the only demonstrated moving command) instead of standing; with the
-    idle steps kept it is pulled toward 0 there. The basis spans the moving steps' states,
-    and the actions are still clipped to the whole demonstrated range (0 included)."""
+def test_policy_basis_spans_the_visited_states_and_idle_steps_can_be_left_out() -> None:
+    """A c segment whose first 4 steps are idle (the operator standing, as at the start of
+    every demonstrated c). By default the policy's basis spans the segment's states (all of
+    them) and the idle steps are fitted; with ``drop_idle`` the policy is fitted to the
+    moving steps only, so at the idle states it drives on (v = 10, the only demonstrated
+    moving command) and its basis spans the moving steps; the tree's own fit (declared
+    ranges, idle kept) is pulled toward 0 there. The actions are clipped to the whole
+    demonstrated range (0 included) either way."""
     import pandas as pd
 
     from cst_bayes.domains.corridor.replay import fit_skill
@@ -154,14 +156,18 @@ def test_policies_leave_out_idle_steps_and_span_the_visited_states() -> None:
                      "wait": False} for i, (_, a) in enumerate(PHASES)]}
     data = [(_Demo(frame), frame, rows)]
     library = corridor_config().build_library().with_options(order=5)
-    idle_states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()[20:24]
-    new = fit_skill(2, data, library)
-    old = fit_skill(2, data, library, drop_idle=False, basis="declared")
-    assert np.allclose(new.act(idle_states)[:, 0], 10.0, atol=0.05)
-    assert np.all(old.act(idle_states)[:, 0] < 9.0)
-    moving = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()[24:30]
-    assert new.policy_abstraction.ranges[0] == (moving[:, 0].min(), moving[:, 0].max())
-    assert np.allclose(new.action_range[0], [0.0, 0.0]) and np.allclose(new.action_range[1],
-                                                                           [10.0, 0.1])
+    states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()
+    default = fit_skill(2, data, library)
+    assert default.policy_abstraction.ranges[0] == (states[20:30, 0].min(),
+                                                    states[20:30, 0].max())
+    dropped = fit_skill(2, data, library, drop_idle=True)
+    tree = fit_skill(2, data, library, drop_idle=False, basis="declared")
+    assert np.allclose(dropped.act(states[20:24])[:, 0], 10.0, atol=0.05)
+    assert np.all(tree.act(states[20:24])[:, 0] < 9.0)
+    assert dropped.policy_abstraction.ranges[0] == (states[24:30, 0].min(),
+                                                    states[24:30, 0].max())
+    for skill in (default, dropped, tree):
+        assert np.allclose(skill.action_range[0], [0.0, 0.0])
+        assert np.allclose(skill.action_range[1], [10.0, 0.1])
     with pytest.raises(ValueError, match="basis"):
         fit_skill(2, data, library, basis="wide")

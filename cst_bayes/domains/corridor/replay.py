@@ -132,33 +132,29 @@ def visited_basis(abstraction, states: np.ndarray, order: int = 5):
 
 
 def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
-              seed: int = 0, drop_idle: bool = True, basis: str = "visited"):
+              seed: int = 0, drop_idle: bool = False, basis: str = "visited"):
     """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
 
     The initiation classifier is the tree's (:meth:`~cst_bayes.trees.skill.Skill.fit`: the
     segments' states against every other demonstration state, on the merge basis). The policy
     is the ridge regression of Section 6.1 (5th-order Fourier basis, lambda by 10-fold shuffled
-    cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) with two choices of its
-    training data and basis (see docs/corridor.md for the measurements):
-
-    * ``drop_idle``: the steps at which every commanded action is zero (the operator standing
-      still, :data:`~.experiment.IDLE_ACTION`) are left out of the regression. They are
-      footnote 7's "robot did nothing" (the rule that already makes idle *segments* wait
-      skills); inside a segment they are the 1-7 steps at the start of c (the door still
-      swinging, the end of a pause) and the operator's settling steps before a turn or a
-      press. A policy that is a function of the state cannot both stand and move at one
-      state, and the fit put a rest point there: with every seed-0 demonstration, c's policy
-      did not move from 6 of 10 perturbed starts. Their states stay in the initiation set.
-    * ``basis``: ``"visited"`` fits the policy over :func:`visited_basis` (the ranges the
-      policy's training states visit); ``"declared"`` over the abstraction's declared
-      ranges (the tree's default).
+    cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) over :func:`visited_basis`
+    (``basis="visited"``, the default) or over the abstraction's declared ranges as the tree
+    fits it (``"declared"``). ``drop_idle`` leaves out of the regression the steps at which
+    every commanded action is zero (:data:`~.experiment.IDLE_ACTION`); tried and not the
+    default: it removes the rest point the standing steps at the start of every c put into
+    c's policy (with every seed-0 demonstration and the declared basis, 6 of 10 perturbed c
+    replays never moved), but those steps are also the operator waiting for the door to
+    swing clear and stopping before the turn, and without them the whole chain pressed the
+    panel less often (30 starts on each of seeds 0-3: 42 of 120 against 57 of 120 with them
+    kept; docs/corridor.md).
 
     Args:
         letter: 0-5.
         data: ``(demonstration, frame, summary row)`` triples.
         library: the merge-basis library (its abstractions give the features).
         seed: shuffles the cross-validation folds.
-        drop_idle: leave the idle steps out of the policy's regression.
+        drop_idle: leave the idle steps out of the policy's regression (see above).
         basis: ``"visited"`` or ``"declared"``: the ranges of the policy's Fourier basis.
 
     Returns:
