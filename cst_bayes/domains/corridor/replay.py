@@ -5,8 +5,13 @@ skills, in order) and each count ``n`` = 1, 2, ...: a :class:`~cst_bayes.trees.s
 is fitted from the skill's segments in the first ``n`` demonstrations (ridge regression over a
 5th-order Fourier basis of the abstraction's state to the demonstrated actions, lambda by 10-fold
 cross-validation; its initiation set a logistic regression), and replayed from ``trials`` start
-states. ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed
-(None if no count up to all the demonstrations does).
+states. The policy's Fourier basis spans the ranges the skill's training states visit
+(:func:`visited_basis`, :func:`fit_skill`), not the abstraction's declared ranges: over
+those, chosen for the 1st-order segmentation basis, the 5th-order fit is nearly collinear
+and arbitrary off the demonstrated curves (measured in docs/corridor.md: the whole chain
+presses the panel from 48% of 120 perturbed starts with it, 27% without).
+``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed (None if
+no count up to all the demonstrations does).
 
 **Start states** are a demonstration's state at the skill's first step (the door shut for a and
 b, open for c-f; the markers out of view hold the values the demonstration held there, the
@@ -41,9 +46,10 @@ skill ends; comparing the two skills that meet at the boundary asks the question
 for (which skill's states does this one resemble more) with no threshold to choose. Measured
 on the seed-0 demonstrations (10 replays per count, n = 1, 2, 3, 5): the turn d, 7, 6, 7, 8
 of 10 with the 0.5 rule and 9, 8, 9, 9 with the relative one; pushing the door b, 9 and 10 of
-10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work (see
-docs/corridor.md: d's classifier reads the yellow marker, which c's policy rarely brings into
-view).
+10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work from perturbed
+starts (docs/corridor.md: d's classifier reads the yellow marker, which comes into view only
+once c has turned past its last demonstrated state, and claims states seen from starts no
+demonstration covered).
 
 A replay starts with the markers out of view holding the demonstration's values
 (:meth:`~cst_bayes.domains.corridor.sensing.CorridorSensor.remember`): the robot's memory,
