@@ -171,3 +171,6 @@ def test_policy_basis_spans_the_visited_states_and_idle_steps_can_be_left_out() 
         assert np.allclose(skill.action_range[1], [10.0, 0.1])
     with pytest.raises(ValueError, match="basis"):
         fit_skill(2, data, library, basis="wide")
+    from cst_bayes.domains.corridor import experiment, replay
+
+    assert replay._IDLE_ACTION == experiment.IDLE_ACTION  # the idle rule's own threshold

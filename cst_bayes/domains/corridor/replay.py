@@ -77,7 +77,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cst_bayes.domains.corridor.experiment import IDLE_ACTION
 from cst_bayes.domains.corridor.operator import DOOR_STANDOFF, PANEL_STANDOFF
 from cst_bayes.domains.corridor.sensing import feature_columns
 from cst_bayes.domains.corridor.sim import Corridor
@@ -103,6 +102,10 @@ HAND_PERTURBATION = (8.0, 8.0, float(np.deg2rad(10.0)))
 """Half-widths (x cm, y cm, heading rad) of a hand skill's start perturbation."""
 LETTERS = ("a", "b", "c", "d", "e", "f")
 TARGET_RATE = 0.9
+_IDLE_ACTION = 1e-9
+"""An action within this of zero is no action: the threshold of
+:data:`~cst_bayes.domains.corridor.experiment.IDLE_ACTION` (not imported from there: the
+experiment imports this module; ``tests/domains/test_corridor_replay.py`` checks they agree)."""
 
 
 def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -147,7 +150,7 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
     cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) over :func:`visited_basis`
     (``basis="visited"``, the default) or over the abstraction's declared ranges as the tree
     fits it (``"declared"``). ``drop_idle`` leaves out of the regression the steps at which
-    every commanded action is zero (:data:`~.experiment.IDLE_ACTION`); tried and not the
+    every commanded action is zero (:data:`_IDLE_ACTION`); tried and not the
     default: it removes the rest point the standing steps at the start of every c put into
     c's policy (with every seed-0 demonstration and the declared basis, 6 of 10 perturbed c
     replays never moved), but those steps are also the operator waiting for the door to
@@ -186,7 +189,7 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         outside.append(states[~mask])
         acts = frame[_action_columns(abstraction)].to_numpy(float)[mask]
         every.append(acts)
-        keep = (~np.all(np.abs(acts) <= IDLE_ACTION, axis=1) if drop_idle
+        keep = (~np.all(np.abs(acts) <= _IDLE_ACTION, axis=1) if drop_idle
                 else np.ones(len(acts), bool))
         kept_states.append(states[mask][keep])
         kept_actions.append(acts[keep])
