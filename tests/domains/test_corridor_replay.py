@@ -157,11 +157,11 @@ def test_policy_basis_spans_the_visited_states_and_idle_steps_can_be_left_out() 
     data = [(_Demo(frame), frame, rows)]
     library = corridor_config().build_library().with_options(order=5)
     states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()
-    default = fit_skill(2, data, library)
+    default = fit_skill(2, data, library, lag=0)
     assert default.policy_abstraction.ranges[0] == (states[20:30, 0].min(),
                                                     states[20:30, 0].max())
-    dropped = fit_skill(2, data, library, drop_idle=True)
-    tree = fit_skill(2, data, library, drop_idle=False, basis="declared")
+    dropped = fit_skill(2, data, library, drop_idle=True, lag=0)
+    tree = fit_skill(2, data, library, drop_idle=False, basis="declared", lag=0)
     assert np.allclose(dropped.act(states[20:24])[:, 0], 10.0, atol=0.05)
     assert np.all(tree.act(states[20:24])[:, 0] < 9.0)
     assert dropped.policy_abstraction.ranges[0] == (states[24:30, 0].min(),
@@ -174,3 +174,28 @@ def test_policy_basis_spans_the_visited_states_and_idle_steps_can_be_left_out() 
     from cst_bayes.domains.corridor import experiment, replay
 
     assert replay._IDLE_ACTION == experiment.IDLE_ACTION  # the idle rule's own threshold
+
+
+def test_states_are_paired_with_the_command_a_reaction_lag_later() -> None:
+    """c commands v = 10, d (after it) v = 4. With the reaction lag of 3 steps, c's last 3
+    states are paired with d's first commands (what the operator did in answer to them), so
+    c's policy slows toward 4 at its segment's end and not at its start; with no lag it
+    commands 10 throughout."""
+    import pandas as pd
+
+    from cst_bayes.domains.corridor.replay import REACTION_LAG, fit_skill
+
+    t = np.arange(60, dtype=float)
+    frame = pd.DataFrame({"torso_orange_dist": 200.0 - 2.0 * t,
+                          "torso_orange_angle": 0.1 * np.sin(t / 5.0),
+                          "act_v": np.where(t < 30, 10.0, 4.0), "act_w": 0.0})
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 10, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(_Demo(frame), frame, rows)]
+    library = corridor_config().build_library().with_options(order=5)
+    states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()
+    assert REACTION_LAG == 3
+    lagged = fit_skill(2, data, library).act(states[[20, 29]])[:, 0]
+    plain = fit_skill(2, data, library, lag=0).act(states[[20, 29]])[:, 0]
+    assert np.allclose(plain, 10.0, atol=0.05)
+    assert lagged[0] > 9.0 and lagged[1] < lagged[0] - 2.0

@@ -94,7 +94,7 @@ from cst_bayes.domains.corridor.world import (
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
-           "succeeded", "demos_needed", "replay_chain", "visited_basis"]
+           "succeeded", "demos_needed", "replay_chain", "visited_basis", "REACTION_LAG"]
 
 TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
 """Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
@@ -102,6 +102,9 @@ HAND_PERTURBATION = (8.0, 8.0, float(np.deg2rad(10.0)))
 """Half-widths (x cm, y cm, heading rad) of a hand skill's start perturbation."""
 LETTERS = ("a", "b", "c", "d", "e", "f")
 TARGET_RATE = 0.9
+REACTION_LAG = 3
+"""Steps (3/8 s) between a state and the operator's command that answers it (see
+:func:`fit_skill`): a person's reaction time; the simulated operator's delays are 2-4 steps."""
 _IDLE_ACTION = 1e-9
 """An action within this of zero is no action: the threshold of
 :data:`~cst_bayes.domains.corridor.experiment.IDLE_ACTION` (not imported from there: the
@@ -141,7 +144,8 @@ def visited_basis(abstraction, states: np.ndarray, order: int = 5):
 
 
 def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
-              seed: int = 0, drop_idle: bool = False, basis: str = "visited"):
+              seed: int = 0, drop_idle: bool = False, basis: str = "visited",
+              lag: int | None = None):
     """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
 
     The initiation classifier is the tree's (:meth:`~cst_bayes.trees.skill.Skill.fit`: the
@@ -158,12 +162,26 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
     panel less often (30 starts on each of seeds 0-3: 42 of 120 against 57 of 120 with them
     kept; docs/corridor.md).
 
+    **Reaction lag**: the state at step ``t`` of a segment is paired with the command logged
+    at ``t + lag`` (:data:`REACTION_LAG` = 3 steps by default; ``lag=0``: the tree's own
+    pairing), also where ``t + lag`` lies past the segment's end. A person at the controls
+    answers what he saw a reaction time earlier, so the logged command at ``t`` answers the
+    state at ``t - lag``; paired with the state at ``t``, the demonstrations teach e.g. to go
+    on turning right with the panel already to the left (the operator's overshoot at the
+    start of every e) and to stand in the junction where the operator, still reacting to
+    the drive, had not begun the turn. Paired across the segment's end, a skill's last states
+    get the commands that answered them (c's: the turn that brings yellow into view, where
+    c's learned stop can fire). The commands of the last ``lag`` steps of a demonstration
+    answer states past its end and are dropped.
+
     Args:
         letter: 0-5.
         data: ``(demonstration, frame, summary row)`` triples.
         library: the merge-basis library (its abstractions give the features).
         seed: shuffles the cross-validation folds.
         drop_idle: leave the idle steps out of the policy's regression (see above).
+        lag: steps between a state and the command paired with it (None:
+            :data:`REACTION_LAG`).
         basis: ``"visited"`` or ``"declared"``: the ranges of the policy's Fourier basis.
 
     Returns:
@@ -191,7 +209,17 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         every.append(acts)
         keep = (~np.all(np.abs(acts) <= _IDLE_ACTION, axis=1) if drop_idle
                 else np.ones(len(acts), bool))
-        kept_states.append(states[mask][keep])
+        st = states[mask]
+        if lag is None:
+            lag = REACTION_LAG
+        if lag:
+            allacts = frame[_action_columns(abstraction)].to_numpy(float)
+            end = min(seg["end"] + lag, len(frame))
+            acts = allacts[seg["start"] + lag:end]
+            st = st[:len(acts)]
+            keep = (~np.all(np.abs(acts) <= _IDLE_ACTION, axis=1) if drop_idle
+                    else np.ones(len(acts), bool))
+        kept_states.append(st[keep])
         kept_actions.append(acts[keep])
     skill = Skill.fit(letter, abstraction, np.concatenate(inside), np.concatenate(outside),
                       seed=seed)
