@@ -8,8 +8,10 @@ cross-validation; its initiation set a logistic regression), and replayed from `
 states. The policy's Fourier basis spans the ranges the skill's training states visit
 (:func:`visited_basis`, :func:`fit_skill`), not the abstraction's declared ranges: over
 those, chosen for the 1st-order segmentation basis, the 5th-order fit is nearly collinear
-and arbitrary off the demonstrated curves (measured in docs/corridor.md: the whole chain
-presses the panel from 48% of 120 perturbed starts with it, 27% without).
+and arbitrary off the demonstrated curves. Each state is paired with the command logged a
+reaction time (:data:`REACTION_LAG`) later, the command that answered it. Measured in
+docs/corridor.md: the whole chain presses the panel from 81% of 120 perturbed starts with
+both, 48% with the basis alone, 27% with neither.
 ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed (None if
 no count up to all the demonstrations does).
 
@@ -159,8 +161,8 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
     c's policy (with every seed-0 demonstration and the declared basis, 6 of 10 perturbed c
     replays never moved), but those steps are also the operator waiting for the door to
     swing clear and stopping before the turn, and without them the whole chain pressed the
-    panel less often (30 starts on each of seeds 0-3: 42 of 120 against 57 of 120 with them
-    kept; docs/corridor.md).
+    panel less often (30 starts on each of seeds 0-3, before the reaction lag: 42 of 120
+    against 57 of 120 with them kept; docs/corridor.md).
 
     **Reaction lag**: the state at step ``t`` of a segment is paired with the command logged
     at ``t + lag`` (:data:`REACTION_LAG` = 3 steps by default; ``lag=0``: the tree's own
