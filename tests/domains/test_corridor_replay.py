@@ -81,3 +81,121 @@ def test_the_learned_stop_compares_the_two_skills(p_cur, p_next, relative, absol
     row = {"s": 0.0}
     assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "relative") is relative
     assert _hands_over(_Stub(p_cur), _Stub(p_next), row, "absolute") is absolute
+
+
+class _Fitted:
+    """A stand-in for a fitted skill: only its letter index matters to the chain."""
+
+    def __init__(self, k: int) -> None:
+        self.id = k
+
+
+def test_replay_chain_hands_each_skill_to_the_next(monkeypatch) -> None:
+    """``replay_chain`` runs a-f in order from one start, each skill stopped by its
+    successor's classifier (f by the press), ends a trial at the first skill that does not
+    terminate, and reports per trial how many skills completed; the learned and the goal
+    stops are separate rollouts. The execution is scripted (which skill fails in which
+    trial), so the bookkeeping is checked exactly."""
+    from cst_bayes.domains.corridor import replay
+
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 8, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(None, None, rows)] * 2
+    monkeypatch.setattr(replay, "fit_skill", lambda k, *a, **kw: _Fitted(k))
+    starts: list[int] = []
+    monkeypatch.setattr(replay, "_start", lambda sim, k, frame, row, rng: starts.append(k))
+    # trial t of each kind fails at skill FAIL[t] (6: none fails)
+    fail = [6, 2, 0, 5, 6]
+    calls: list[tuple[str, int | None, bool, int]] = []
+
+    def execute(sim, skill, stop, letter, max_steps, learned, rule="relative"):
+        trial = sum(1 for c in calls if c[0] == "a" and c[2] == learned) - (letter != "a")
+        calls.append((letter, None if stop is None else stop.id, learned, max_steps))
+        assert stop is None if letter == "f" else stop.id == skill.id + 1
+        return "abcdef".index(letter) != fail[trial]
+
+    monkeypatch.setattr(replay, "_execute", execute)
+    out = replay.replay_chain(data, corridor_config(), trials=len(fail), seed=0)
+    assert out["learned"]["reached"] == fail and out["goal"]["reached"] == fail
+    assert out["learned"]["rate"] == out["goal"]["rate"] == 2 / 5
+    assert starts == [0] * 2 * len(fail)  # every trial starts at a's start, none mid-chain
+    # each trial ran its skills in order up to and including the one that failed
+    learned = [c[0] for c in calls if c[2]]
+    assert "".join(learned) == "abcdef" + "abc" + "a" + "abcdef" + "abcdef"
+    assert {c[3] for c in calls} == {2 * 8 + 16}  # timeout: twice the longest segment + 2 s
+
+
+class _Demo:
+    """The part of a Demonstration that ``fit_skill`` reads."""
+
+    def __init__(self, frame) -> None:
+        self.frame = frame
+
+    def states(self, columns):
+        return self.frame[list(columns)].to_numpy(float)
+
+
+def test_policy_basis_spans_the_visited_states_and_idle_steps_can_be_left_out() -> None:
+    """A c segment whose first 4 steps are idle (the operator standing, as at the start of
+    every demonstrated c). By default the policy's basis spans the segment's states (all of
+    them) and the idle steps are fitted; with ``drop_idle`` the policy is fitted to the
+    moving steps only, so at the idle states it drives on (v = 10, the only demonstrated
+    moving command) and its basis spans the moving steps; the tree's own fit (declared
+    ranges, idle kept) is pulled toward 0 there. The actions are clipped to the whole
+    demonstrated range (0 included) either way."""
+    import pandas as pd
+
+    from cst_bayes.domains.corridor.replay import fit_skill
+
+    t = np.arange(60, dtype=float)
+    frame = pd.DataFrame({"torso_orange_dist": 200.0 - 2.0 * t,
+                          "torso_orange_angle": 0.1 * np.sin(t / 5.0),
+                          "act_v": 10.0, "act_w": 0.1})
+    frame.loc[20:23, ["act_v", "act_w"]] = 0.0  # c is steps 20-29
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 10, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(_Demo(frame), frame, rows)]
+    library = corridor_config().build_library().with_options(order=5)
+    states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()
+    default = fit_skill(2, data, library, lag=0)
+    assert default.policy_abstraction.ranges[0] == (states[20:30, 0].min(),
+                                                    states[20:30, 0].max())
+    dropped = fit_skill(2, data, library, drop_idle=True, lag=0)
+    tree = fit_skill(2, data, library, drop_idle=False, basis="declared", lag=0)
+    assert np.allclose(dropped.act(states[20:24])[:, 0], 10.0, atol=0.05)
+    assert np.all(tree.act(states[20:24])[:, 0] < 9.0)
+    assert dropped.policy_abstraction.ranges[0] == (states[24:30, 0].min(),
+                                                    states[24:30, 0].max())
+    for skill in (default, dropped, tree):
+        assert np.allclose(skill.action_range[0], [0.0, 0.0])
+        assert np.allclose(skill.action_range[1], [10.0, 0.1])
+    with pytest.raises(ValueError, match="basis"):
+        fit_skill(2, data, library, basis="wide")
+    from cst_bayes.domains.corridor import experiment, replay
+
+    assert replay._IDLE_ACTION == experiment.IDLE_ACTION  # the idle rule's own threshold
+
+
+def test_states_are_paired_with_the_command_a_reaction_lag_later() -> None:
+    """c commands v = 10, d (after it) v = 4. With the reaction lag of 3 steps, c's last 3
+    states are paired with d's first commands (what the operator did in answer to them), so
+    c's policy slows toward 4 at its segment's end and not at its start; with no lag it
+    commands 10 throughout."""
+    import pandas as pd
+
+    from cst_bayes.domains.corridor.replay import REACTION_LAG, fit_skill
+
+    t = np.arange(60, dtype=float)
+    frame = pd.DataFrame({"torso_orange_dist": 200.0 - 2.0 * t,
+                          "torso_orange_angle": 0.1 * np.sin(t / 5.0),
+                          "act_v": np.where(t < 30, 10.0, 4.0), "act_w": 0.0})
+    rows = {"raw": [{"start": 10 * i, "end": 10 * i + 10, "abstraction": a, "transient": False,
+                     "wait": False} for i, (_, a) in enumerate(PHASES)]}
+    data = [(_Demo(frame), frame, rows)]
+    library = corridor_config().build_library().with_options(order=5)
+    states = frame[["torso_orange_dist", "torso_orange_angle"]].to_numpy()
+    assert REACTION_LAG == 3
+    lagged = fit_skill(2, data, library).act(states[[20, 29]])[:, 0]
+    plain = fit_skill(2, data, library, lag=0).act(states[[20, 29]])[:, 0]
+    assert np.allclose(plain, 10.0, atol=0.05)
+    assert lagged[0] > 9.0 and lagged[1] < lagged[0] - 2.0

@@ -5,8 +5,15 @@ skills, in order) and each count ``n`` = 1, 2, ...: a :class:`~cst_bayes.trees.s
 is fitted from the skill's segments in the first ``n`` demonstrations (ridge regression over a
 5th-order Fourier basis of the abstraction's state to the demonstrated actions, lambda by 10-fold
 cross-validation; its initiation set a logistic regression), and replayed from ``trials`` start
-states. ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed
-(None if no count up to all the demonstrations does).
+states. The policy's Fourier basis spans the ranges the skill's training states visit
+(:func:`visited_basis`, :func:`fit_skill`), not the abstraction's declared ranges: over
+those, chosen for the 1st-order segmentation basis, the 5th-order fit is nearly collinear
+and arbitrary off the demonstrated curves. Each state is paired with the command logged a
+reaction time (:data:`REACTION_LAG`) later, the command that answered it. Measured in
+docs/corridor.md: the whole chain presses the panel from 81% of 120 perturbed starts with
+both, 48% with the basis alone, 27% with neither.
+``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed (None if
+no count up to all the demonstrations does).
 
 **Start states** are a demonstration's state at the skill's first step (the door shut for a and
 b, open for c-f; the markers out of view hold the values the demonstration held there, the
@@ -41,9 +48,10 @@ skill ends; comparing the two skills that meet at the boundary asks the question
 for (which skill's states does this one resemble more) with no threshold to choose. Measured
 on the seed-0 demonstrations (10 replays per count, n = 1, 2, 3, 5): the turn d, 7, 6, 7, 8
 of 10 with the 0.5 rule and 9, 8, 9, 9 with the relative one; pushing the door b, 9 and 10 of
-10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work (see
-docs/corridor.md: d's classifier reads the yellow marker, which c's policy rarely brings into
-view).
+10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work from perturbed
+starts (docs/corridor.md: d's classifier reads the yellow marker, which comes into view only
+once c has turned past its last demonstrated state, and claims states seen from starts no
+demonstration covered).
 
 A replay starts with the markers out of view holding the demonstration's values
 (:meth:`~cst_bayes.domains.corridor.sensing.CorridorSensor.remember`): the robot's memory,
@@ -64,6 +72,7 @@ pressed the panel.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -87,7 +96,7 @@ from cst_bayes.domains.corridor.world import (
 from cst_bayes.domains.red_room.sensing import wrap
 
 __all__ = ["TORSO_PERTURBATION", "HAND_PERTURBATION", "LETTERS", "fit_skill", "replay_skill",
-           "succeeded", "demos_needed", "replay_chain"]
+           "succeeded", "demos_needed", "replay_chain", "visited_basis", "REACTION_LAG"]
 
 TORSO_PERTURBATION = (30.0, 30.0, float(np.deg2rad(20.0)))
 """Half-widths (x cm, y cm, heading rad) of a torso skill's start perturbation."""
@@ -95,6 +104,13 @@ HAND_PERTURBATION = (8.0, 8.0, float(np.deg2rad(10.0)))
 """Half-widths (x cm, y cm, heading rad) of a hand skill's start perturbation."""
 LETTERS = ("a", "b", "c", "d", "e", "f")
 TARGET_RATE = 0.9
+REACTION_LAG = 3
+"""Steps (3/8 s) between a state and the operator's command that answers it (see
+:func:`fit_skill`): a person's reaction time; the simulated operator's delays are 2-4 steps."""
+_IDLE_ACTION = 1e-9
+"""An action within this of zero is no action: the threshold of
+:data:`~cst_bayes.domains.corridor.experiment.IDLE_ACTION` (not imported from there: the
+experiment imports this module; ``tests/domains/test_corridor_replay.py`` checks they agree)."""
 
 
 def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -102,22 +118,86 @@ def _segments(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [r for r in rows if not (r["transient"] or r["wait"])]
 
 
+def visited_basis(abstraction, states: np.ndarray, order: int = 5):
+    """The policy basis: ``abstraction``'s Fourier basis of ``order`` over the ranges
+    ``states`` visit (each column's min to max), states outside clipped to them.
+
+    The abstraction's declared ranges (``[-2D, 2D]`` cm and ``[-2 pi, 2 pi]``, chosen for the
+    1st-order segmentation basis, see :mod:`.config`) put every state a skill visits in about
+    a tenth of each axis, where the 5th-order basis functions are nearly collinear: the ridge
+    fit then needs coefficients of 1e3-1e5 and a penalty of 1e-10 (what the cross-validation
+    picks), and between and beyond the demonstrated curves it is unconstrained. Over the
+    visited ranges the same basis spans the skill's own domain (as the Fourier basis is meant
+    to, Konidaris et al. 2011), and a state outside it is clipped to the boundary, so the
+    policy continues the demonstrated action at the edge of its data instead of extrapolating
+    the polynomial. A column that does not vary is given a range of +-0.5 around its value.
+
+    >>> from cst_bayes.domains.corridor.config import corridor_config
+    >>> lib = corridor_config().build_library()
+    >>> b = visited_basis(lib["torso-orange"], np.array([[70.0, 0.0], [160.0, 0.2]]))
+    >>> b.ranges, b.order, b.clip
+    (((70.0, 160.0), (0.0, 0.2)), 5, True)
+    """
+    lo, hi = np.min(states, axis=0), np.max(states, axis=0)
+    flat = hi - lo < 1e-9
+    lo, hi = np.where(flat, lo - 0.5, lo), np.where(flat, hi + 0.5, hi)
+    ranges = [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
+    return abstraction.with_options(order=int(order), clip=True, ranges=ranges)
+
+
 def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], library,
-              seed: int = 0):
+              seed: int = 0, drop_idle: bool = False, basis: str = "visited",
+              lag: int | None = None):
     """Fit skill ``LETTERS[letter]`` from the demonstrations in ``data``.
+
+    The initiation classifier is the tree's (:meth:`~cst_bayes.trees.skill.Skill.fit`: the
+    segments' states against every other demonstration state, on the merge basis). The policy
+    is the ridge regression of Section 6.1 (5th-order Fourier basis, lambda by 10-fold shuffled
+    cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) over :func:`visited_basis`
+    (``basis="visited"``, the default) or over the abstraction's declared ranges as the tree
+    fits it (``"declared"``). ``drop_idle`` leaves out of the regression the steps at which
+    every commanded action is zero (:data:`_IDLE_ACTION`); tried and not the
+    default: it removes the rest point the standing steps at the start of every c put into
+    c's policy (with every seed-0 demonstration and the declared basis, 6 of 10 perturbed c
+    replays never moved), but those steps are also the operator waiting for the door to
+    swing clear and stopping before the turn, and without them the whole chain pressed the
+    panel less often (30 starts on each of seeds 0-3, before the reaction lag: 42 of 120
+    against 57 of 120 with them kept; docs/corridor.md).
+
+    **Reaction lag**: the state at step ``t`` of a segment is paired with the command logged
+    at ``t + lag`` (:data:`REACTION_LAG` = 3 steps by default; ``lag=0``: the tree's own
+    pairing), also where ``t + lag`` lies past the segment's end. A person at the controls
+    answers what he saw a reaction time earlier, so the logged command at ``t`` answers the
+    state at ``t - lag``; paired with the state at ``t``, the demonstrations teach e.g. to go
+    on turning right with the panel already to the left (the operator's overshoot at the
+    start of every e) and to stand in the junction where the operator, still reacting to
+    the drive, had not begun the turn. Paired across the segment's end, a skill's last states
+    get the commands that answered them (c's: the turn that brings yellow into view, where
+    c's learned stop can fire). The commands of the last ``lag`` steps of a demonstration
+    answer states past its end and are dropped.
 
     Args:
         letter: 0-5.
         data: ``(demonstration, frame, summary row)`` triples.
         library: the merge-basis library (its abstractions give the features).
         seed: shuffles the cross-validation folds.
+        drop_idle: leave the idle steps out of the policy's regression (see above).
+        lag: steps between a state and the command paired with it (None:
+            :data:`REACTION_LAG`).
+        basis: ``"visited"`` or ``"declared"``: the ranges of the policy's Fourier basis.
 
     Returns:
-        The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns).
-    """
-    from cst_bayes.trees.skill import Skill
+        The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns),
+        with ``action_range``, the range of every action demonstrated in its segments.
 
-    inside, outside, acts = [], [], []
+    Raises:
+        ValueError: ``basis`` is neither.
+    """
+    from cst_bayes.trees.skill import Skill, _features, fit_policy, policy_basis
+
+    if basis not in ("visited", "declared"):
+        raise ValueError(f"basis must be 'visited' or 'declared', got {basis!r}")
+    inside, outside, every, kept_states, kept_actions = [], [], [], [], []
     abstraction = None
     for demo, frame, row in data:
         seg = _segments(row["raw"])[letter]
@@ -127,12 +207,31 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         mask[seg["start"]:seg["end"]] = True
         inside.append(states[mask])
         outside.append(states[~mask])
-        cols = _action_columns(abstraction)
-        acts.append(frame[cols].to_numpy(float)[mask])
-    acts = np.concatenate(acts)
+        acts = frame[_action_columns(abstraction)].to_numpy(float)[mask]
+        every.append(acts)
+        keep = (~np.all(np.abs(acts) <= _IDLE_ACTION, axis=1) if drop_idle
+                else np.ones(len(acts), bool))
+        st = states[mask]
+        if lag is None:
+            lag = REACTION_LAG
+        if lag:
+            allacts = frame[_action_columns(abstraction)].to_numpy(float)
+            end = min(seg["end"] + lag, len(frame))
+            acts = allacts[seg["start"] + lag:end]
+            st = st[:len(acts)]
+            keep = (~np.all(np.abs(acts) <= _IDLE_ACTION, axis=1) if drop_idle
+                    else np.ones(len(acts), bool))
+        kept_states.append(st[keep])
+        kept_actions.append(acts[keep])
     skill = Skill.fit(letter, abstraction, np.concatenate(inside), np.concatenate(outside),
-                      acts, tuple(_action_columns(abstraction)), seed=seed)
-    object.__setattr__(skill, "action_range", (acts.min(axis=0), acts.max(axis=0)))
+                      seed=seed)
+    xs, ys = np.concatenate(kept_states), np.concatenate(kept_actions)
+    pb = visited_basis(abstraction, xs) if basis == "visited" else policy_basis(abstraction, 5)
+    skill = dataclasses.replace(skill, policy=fit_policy(_features(pb, xs), ys, seed=seed),
+                                policy_abstraction=pb,
+                                actions=tuple(_action_columns(abstraction)))
+    every = np.concatenate(every)
+    object.__setattr__(skill, "action_range", (every.min(axis=0), every.max(axis=0)))
     return skill
 
 
@@ -266,7 +365,8 @@ def replay_skill(sim: Corridor, skill, stop, letter: str, max_steps: int,
 
 def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                  trials: int = 10, seed: int = 0,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[str], None] | None = None,
+                 fit_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """How many demonstrations each skill needs to replay ``TARGET_RATE`` of ``trials`` times.
 
     Args:
@@ -292,6 +392,8 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     if not data:
         return {"demos_needed": {}, "rates": {}, "curve": {}, "note": "no demonstration "
                 "segmented into a-f: nothing to replay"}
+    opts = dict(fit_options or {})
+    rule = opts.pop("rule", "relative")
     with Corridor(seed=seed) as sim:
         for k, letter in enumerate(LETTERS):
             curve[letter], g_curve[letter] = [], []
@@ -299,14 +401,15 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             longest = max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                           for _, _, r in data)
             for n in range(1, len(data) + 1):
-                skill = fit_skill(k, data[:n], library, seed=seed)
-                stop = fit_skill(k + 1, data[:n], library, seed=seed) if k < 5 else None
+                skill = fit_skill(k, data[:n], library, seed=seed, **opts)
+                stop = fit_skill(k + 1, data[:n], library, seed=seed, **opts) if k < 5 else None
                 rng = np.random.default_rng([seed, k, n])
                 wins = goals = 0
                 for _ in range(trials):
                     _, frame, row = data[int(rng.integers(len(data)))]
                     _start(sim, k, frame, row, rng)
-                    won, reached = replay_skill(sim, skill, stop, letter, 2 * longest + 16)
+                    won, reached = replay_skill(sim, skill, stop, letter, 2 * longest + 16,
+                                                rule=rule)
                     wins, goals = wins + won, goals + reached
                 if needed[letter] is None:
                     curve[letter].append(wins / trials)
@@ -328,7 +431,9 @@ def demos_needed(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
             f"demonstration perturbed by up to +-{tp[0]:.0f} cm in x and y and "
             f"+-{np.rad2deg(tp[2]):.0f} degrees (torso skills) or +-{hp[0]:.0f} cm and "
             f"+-{np.rad2deg(hp[2]):.0f} degrees (hand skills); policies: the skills' ridge "
-            "regressions (5th-order Fourier, lambda by 10-fold CV); stop: the next skill's "
+            "regressions (5th-order Fourier over the ranges each skill's states visit, lambda by "
+            f"10-fold CV, each state paired with the command {REACTION_LAG} steps later: the "
+            "operator's reaction lag); stop: the next skill's "
             "learned initiation probability exceeding the current skill's, two steps in a row "
             "(the panel press for f), and beside it the paper's "
             "hand-coded stop (stop when the skill's goal holds); success judged on the "
@@ -373,7 +478,8 @@ def _execute(sim: Corridor, skill, stop, letter: str, max_steps: int, learned: b
 
 def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                  trials: int = 10, seed: int = 0,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[str], None] | None = None,
+                 fit_options: dict[str, Any] | None = None) -> dict[str, Any]:
     """Replay the whole chain a-f from perturbed starts, each skill handing over to the next.
 
     The six skills are fitted from all of ``data``; each trial puts the robot down at a
@@ -390,7 +496,9 @@ def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
     """
     say = progress or (lambda msg: None)
     library = config.build_library().with_options(order=config.merge_settings.order)
-    skills = [fit_skill(k, data, library, seed=seed) for k in range(len(LETTERS))]
+    opts = dict(fit_options or {})
+    rule = opts.pop("rule", "relative")
+    skills = [fit_skill(k, data, library, seed=seed, **opts) for k in range(len(LETTERS))]
     longest = [max(_segments(r["raw"])[k]["end"] - _segments(r["raw"])[k]["start"]
                    for _, _, r in data) for k in range(len(LETTERS))]
     out: dict[str, Any] = {"trials": trials, "demonstrations": len(data)}
@@ -405,7 +513,7 @@ def replay_chain(data: list[tuple[Any, pd.DataFrame, dict[str, Any]]], config,
                 for k, letter in enumerate(LETTERS):
                     stop = skills[k + 1] if k + 1 < len(skills) else None
                     if not _execute(sim, skills[k], stop, letter, 2 * longest[k] + 16,
-                                    learned=kind == "learned"):
+                                    learned=kind == "learned", rule=rule):
                         break
                     done = k + 1
                 reached.append(done)
