@@ -49,7 +49,13 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cst_bayes.options.option import OptionSet, add_negative, can_initiate, in_goal
+from cst_bayes.options.option import (
+    OptionSet,
+    add_negative,
+    can_initiate,
+    in_goal,
+    local_state,
+)
 
 __all__ = ["Task", "AgentConfig", "Agent", "EpisodeResult", "make_agent", "episode",
            "egreedy", "available", "option_features"]
@@ -165,8 +171,6 @@ def option_features(task: Task, opts: OptionSet, env, phi) -> jax.Array:
     if task.policy_features is None or task.observe is None:
         raise ValueError("an option set with boxes needs a Task with observe and "
                          "policy_features")
-    from cst_bayes.options.option import local_state
-
     return jax.vmap(task.policy_features)(local_state(opts, task.observe(env)))
 
 

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["OptionSet", "make_options", "initiation_probability", "can_initiate", "in_goal",
-           "add_negative", "local_state"]
+           "add_negative", "local_state", "to_box"]
 
 
 class OptionSet(NamedTuple):
@@ -94,10 +94,15 @@ def make_options(init_w, init_b, parent, num_actions: int, policy_w=None,
     return OptionSet(init_w, init_b, jnp.asarray(parent_np), policy_w, jnp.asarray(gest), lo, hi)
 
 
+def to_box(x, lo, hi) -> jax.Array:
+    """The state ``x`` rescaled so that the box ``[lo, hi]`` becomes [0, 1] (broadcasting),
+    clipped to [0, 1]."""
+    return jnp.clip((x - lo) / (hi - lo), 0.0, 1.0)
+
+
 def local_state(opts: OptionSet, x) -> jax.Array:
-    """``(n_opt, d)``: the state ``x`` ``(d,)`` rescaled to each option's box, clipped to
-    [0, 1]."""
-    return jnp.clip((x[None, :] - opts.box_lo) / (opts.box_hi - opts.box_lo), 0.0, 1.0)
+    """``(n_opt, d)``: the state ``x`` ``(d,)`` rescaled to each option's box (:func:`to_box`)."""
+    return to_box(x[None, :], opts.box_lo, opts.box_hi)
 
 
 def initiation_probability(opts: OptionSet, phi) -> jax.Array:

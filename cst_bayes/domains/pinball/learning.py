@@ -63,6 +63,7 @@ from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agen
 from cst_bayes.options import replay as replay_options
 from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, features, rate_scale
+from cst_bayes.options.option import to_box
 
 __all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
            "scale_state", "skill_data", "tree_order",
@@ -266,7 +267,7 @@ def skill_box(skill: dict[str, Any], pad: float = BOX_PAD) -> tuple[np.ndarray, 
 def _local_phi(states: np.ndarray, lo, hi, C: np.ndarray) -> np.ndarray:
     with jax.enable_x64(True):
         lo_, hi_ = jnp.asarray(lo), jnp.asarray(hi)
-        f = jax.vmap(lambda s: features(jnp.clip((s - lo_) / (hi_ - lo_), 0.0, 1.0), C))
+        f = jax.vmap(lambda s: features(to_box(s, lo_, hi_), C))
         return np.asarray(f(jnp.asarray(states, float)))
 
 
