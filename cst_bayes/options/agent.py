@@ -267,7 +267,10 @@ def episode_step(task: Task, cfg: AgentConfig, c: dict[str, Any], record: bool =
         greedy = q_now[:, a] >= jnp.max(q_now, axis=1)
         keep = jnp.where(mask & greedy, cfg.gamma * cfg.option_lam, 0.0)
         e_opt = e_opt * keep[:, None, None]
-        e_opt = e_opt.at[:, a, :].add(jnp.where(mask, 1.0, 0.0)[:, None] * pf)
+        # one-hot sums, not .at[...].add: under vmap a scatter at a per-run index cost 1.3x
+        # the whole step on CPU (benchmarks/bench_options.py)
+        e_opt = e_opt + (jnp.where(mask, 1.0, 0.0)[:, None, None]
+                         * (jnp.arange(A) == a).astype(dt)[None, :, None] * pf[:, None, :])
         goal2 = in_goal(opts, phi2, done2)
         r_o = r + jnp.where(goal2, cfg.goal_reward, 0.0)
         pf2 = option_features(task, opts, env2, phi2)   # boxes are fixed: carried on
@@ -292,7 +295,7 @@ def episode_step(task: Task, cfg: AgentConfig, c: dict[str, Any], record: bool =
     boot = jnp.max(jnp.where(avail2, ag.q_w @ phi2, -jnp.inf))
     target = R + disc * jnp.where(done2, 0.0, boot)
     d = target - ag.q_w[choice] @ c["phi0"]
-    e_top = c["e_top"].at[choice].add(c["phi0"])
+    e_top = c["e_top"] + (jnp.arange(ag.q_w.shape[0]) == choice).astype(dt)[:, None] * c["phi0"]
     q_w = jnp.where(term, ag.q_w + cfg.alpha * d * e_top * ag.scale, ag.q_w)
     # the next choice, from the updated values; the trace survives a greedy one only
     q2 = jnp.where(avail2, q_w @ phi2, -jnp.inf)

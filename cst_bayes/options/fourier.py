@@ -11,6 +11,17 @@ that paper recommends, so that high-frequency functions move less.
 [[0, 0], [0, 1], [1, 0], [1, 1]]
 >>> np.round(np.asarray(features(np.array([0.5, 0.0]), C)), 6).tolist()
 [1.0, 1.0, 0.0, 0.0]
+
+:func:`full_basis` computes the same numbers (for the whole basis, in the same order) from
+``2 d`` trigonometric calls instead of ``(n + 1)^d``: ``cos(pi c . x)`` is the real part of
+``prod_j exp(i pi c_j x_j)``, and each factor comes from ``cos(pi x_j)``, ``sin(pi x_j)`` by the
+multiple-angle recurrence. On Pinball's order-3 basis over 4 variables (256 functions; 10
+evaluations a learning step) that made a CST agent's step 1.9x faster
+(``benchmarks/bench_options.py``).
+
+>>> np.allclose(full_basis(np.array([0.3, 0.8]), 2), features(np.array([0.3, 0.8]),
+...                                                          coefficients(2, 2)))
+True
 """
 
 from __future__ import annotations
@@ -20,7 +31,7 @@ import itertools
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["coefficients", "features", "rate_scale"]
+__all__ = ["coefficients", "features", "full_basis", "rate_scale"]
 
 
 def coefficients(d: int, order: int) -> np.ndarray:
@@ -33,6 +44,35 @@ def coefficients(d: int, order: int) -> np.ndarray:
 def features(x01, coeffs) -> jnp.ndarray:
     """``cos(pi C x)`` for a state ``x01`` ``(d,)`` already scaled to [0, 1]."""
     return jnp.cos(jnp.pi * (jnp.asarray(coeffs, x01.dtype) @ x01))
+
+
+def full_basis(x01, order: int) -> jnp.ndarray:
+    """The full Fourier basis of order ``order`` at ``x01`` ``(..., d)`` (scaled to [0, 1]):
+    ``(..., (order + 1)^d)``, equal to ``features(x01, coefficients(d, order))`` up to rounding.
+
+    ``exp(i pi k x_j)`` for ``k = 0..order`` comes from ``cos(pi x_j)``, ``sin(pi x_j)`` by the
+    recurrence ``exp(i (k + 1) t) = exp(i k t) exp(i t)``; the basis is the real part of the
+    outer product over the ``d`` variables, first variable slowest (the lexicographic order of
+    :func:`coefficients`).
+    """
+    x01 = jnp.asarray(x01)
+    if order < 0 or x01.ndim < 1:
+        raise ValueError(f"need order >= 0 and x01 of shape (..., d), got order={order}, "
+                         f"shape {x01.shape}")
+    t = jnp.pi * x01
+    c1, s1 = jnp.cos(t), jnp.sin(t)
+    re, im = [jnp.ones_like(c1)], [jnp.zeros_like(s1)]
+    for _ in range(order):
+        re, im = re + [re[-1] * c1 - im[-1] * s1], im + [re[-1] * s1 + im[-1] * c1]
+    re, im = jnp.stack(re, -1), jnp.stack(im, -1)          # (..., d, order + 1)
+    zr, zi = re[..., 0, :], im[..., 0, :]
+    lead = x01.shape[:-1]
+    for j in range(1, x01.shape[-1]):
+        wr, wi = re[..., j, None, :], im[..., j, None, :]
+        ar, ai = zr[..., :, None], zi[..., :, None]
+        zr = (ar * wr - ai * wi).reshape(lead + (-1,))
+        zi = (ar * wi + ai * wr).reshape(lead + (-1,))
+    return zr
 
 
 def rate_scale(coeffs) -> np.ndarray:

@@ -63,7 +63,7 @@ import numpy as np
 from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
 from cst_bayes.options import replay as replay_options
 from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
-from cst_bayes.options.fourier import coefficients, features, rate_scale
+from cst_bayes.options.fourier import coefficients, full_basis, rate_scale
 from cst_bayes.options.option import to_box
 
 __all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
@@ -88,6 +88,37 @@ REPLAY_PASSES = 10
 AGENTS = ("cst", "skill_chaining", "pre_learned", "flat", "replay_chaining")
 
 
+PRECISION = "float32"
+"""The learners' floating-point precision (values, traces, features, initiation sets); the
+simulator stays in float64. Float32 made a CST agent's learning step 1.4x (10 runs) to 1.9x
+(100 runs) faster than float64 (``benchmarks/bench_options.py``), and linear TD with a +10,000
+bonus needs no more than float32's 7 digits (every return, a sum of integers below 2^24, is
+exact). ``learn(..., precision="float64")`` runs the learners in float64."""
+
+
+def _dtype(precision: str):
+    if precision not in ("float32", "float64"):
+        raise ValueError(f"precision must be 'float32' or 'float64', got {precision!r}")
+    return jnp.float32 if precision == "float32" else jnp.float64
+
+
+def _order(C: np.ndarray) -> int:
+    """The order of a full basis's coefficient table (:func:`~cst_bayes.options.fourier.
+    coefficients`)."""
+    C = np.asarray(C)
+    order = int(C.max())
+    if not np.array_equal(C, coefficients(C.shape[1], order)):
+        raise ValueError("C must be a full basis's table, coefficients(d, order)")
+    return order
+
+
+def _cast(tree, dt):
+    """Every floating array of a pytree in ``dt`` (integers and booleans unchanged)."""
+    return jax.tree.map(
+        lambda a: a.astype(dt) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a,
+        tree)
+
+
 def scale_state(s):
     """``(x, y, xdot, ydot)`` to [0, 1]^4 by :data:`~.config.RANGES` (clipped)."""
     from cst_bayes.domains.pinball.config import RANGES
@@ -97,9 +128,16 @@ def scale_state(s):
     return jnp.clip((s - lo) / (hi - lo), 0.0, 1.0)
 
 
-def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
-    """The learning task over a map, and the basis's coefficients (Fourier order ``order``)."""
+def pinball_task(pinball_map, order: int = ORDER, precision: str = PRECISION
+                 ) -> tuple[Task, np.ndarray]:
+    """The learning task over a map, and the basis's coefficients (Fourier order ``order``).
+
+    The simulator runs in float64 (the oracle's numbers); the features, and so every learner
+    that reads them, are in ``precision`` (:data:`PRECISION`).
+    """
     from cst_bayes.domains.pinball.sim import step
+
+    dt = _dtype(precision)
 
     with jax.enable_x64(True):
         m = jax.tree.map(jnp.asarray, pinball_map.arrays())
@@ -116,10 +154,10 @@ def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
         return (out.state, out.done), out.reward, out.done
 
     def feats(env):
-        return features(scale_state(env[0]), C)
+        return full_basis(scale_state(env[0]).astype(dt), order)
 
     def policy_feats(x01):
-        return features(x01, C)
+        return full_basis(x01.astype(dt), order)
 
     return Task(reset, env_step, feats, int(pinball_map.num_actions), lambda env: env[0],
                 policy_feats), C
@@ -127,8 +165,7 @@ def pinball_task(pinball_map, order: int = ORDER) -> tuple[Task, np.ndarray]:
 
 def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
     with jax.enable_x64(True):
-        f = jax.vmap(lambda s: features(scale_state(s), C))
-        return np.asarray(f(jnp.asarray(states, float)))
+        return np.asarray(full_basis(scale_state(jnp.asarray(states, float)), _order(C)))
 
 
 def skill_data(forest, frames: dict[str, Any], sim) -> list[dict[str, Any]]:
@@ -268,8 +305,7 @@ def skill_box(skill: dict[str, Any], pad: float = BOX_PAD) -> tuple[np.ndarray, 
 def _local_phi(states: np.ndarray, lo, hi, C: np.ndarray) -> np.ndarray:
     with jax.enable_x64(True):
         lo_, hi_ = jnp.asarray(lo), jnp.asarray(hi)
-        f = jax.vmap(lambda s: features(to_box(s, lo_, hi_), C))
-        return np.asarray(f(jnp.asarray(states, float)))
+        return np.asarray(full_basis(to_box(jnp.asarray(states, float), lo_, hi_), _order(C)))
 
 
 CHAIN = ChainConfig(max_options=8, gestation=10, window=100, max_negatives=200)
@@ -302,7 +338,8 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
 def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
     """The between-episode update of skill-chaining agents (one :class:`ChainState` a run)."""
 
-    f = jax.jit(jax.vmap(lambda s: features(scale_state(s), C)))
+    order = _order(C)
+    f = jax.jit(lambda s: full_basis(scale_state(s), order))
 
     def featurize(x):
         with jax.enable_x64(True):
@@ -315,8 +352,9 @@ def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
         for r, st in enumerate(states):
             chain_update(st, paths[r], int(steps[r]), bool(done[r]), featurize, starts, chain,
                          W[r], b[r])
-        new = opts._replace(init_w=jnp.asarray(np.stack([s.init_w for s in states])),
-                            init_b=jnp.asarray(np.stack([s.init_b for s in states])),
+        dt = opts.init_w.dtype
+        new = opts._replace(init_w=jnp.asarray(np.stack([s.init_w for s in states]), dt),
+                            init_b=jnp.asarray(np.stack([s.init_b for s in states]), dt),
                             parent=jnp.asarray(np.stack([s.parent for s in states])),
                             gestating=jnp.asarray(np.stack([s.gestating for s in states])))
         return agent._replace(options=new)
@@ -358,7 +396,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
           progress: Callable[[str, int, int], None] | None = None,
           replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
-          pretrain: int | None = None) -> dict[str, Any]:
+          pretrain: int | None = None, precision: str = PRECISION) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
     "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
     {"skill_chaining": [ChainState per run]}}``; runs are vmapped.
@@ -368,9 +406,11 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     paper: 250) without its top-level values; when ``skill_chaining`` is also asked for (before
     ``pre_learned``), its run lasts ``max(episodes, pretrain)`` episodes, its curve is the first
     ``episodes`` and the pre-learned agents get its skills (no second pre-training; the
-    ``chains`` count is then after ``pretrain`` episodes).
+    ``chains`` count is then after ``pretrain`` episodes). The learners run in ``precision``
+    (:data:`PRECISION`).
     """
-    task, C = pinball_task(pinball_map)
+    dt = _dtype(precision)
+    task, C = pinball_task(pinball_map, precision=precision)
     scale = rate_scale(C)
     A = task.num_actions
     F = len(C)
@@ -384,9 +424,9 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         one = make_options(jnp.zeros((chain.max_options, F)),
                            jnp.full(chain.max_options, NEVER), np.full(chain.max_options, -1),
                            A, gestating=states[0].gestating)
-        agent = jax.vmap(lambda o: make_agent(o, A, scale))(_stack([one] * runs))
+        agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(_stack([one] * runs), dt))
         if q_init is not None:  # (runs, A, F): the primitive actions' initial values
-            agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init))
+            agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init.astype(dt)))
         agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
                                        after=_chainer(C, starts, chain, states))
         return agent, rets, steps, states
@@ -437,7 +477,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 out["chains"][name] = [int(x) for x in learned.sum(axis=1)]
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
-            agent = jax.vmap(lambda o: make_agent(o, A, scale))(opts)
+            agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(opts, dt))
             _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress)
         out["returns"][name] = rets
         out["steps"][name] = steps
