@@ -72,7 +72,8 @@ def _learn(args: argparse.Namespace) -> int:
 
     summary = run(args.out, runs=args.runs, episodes=args.episodes, agents=agents,
                   seed=args.seed, trees=args.trees, pairs=args.pairs, max_steps=args.max_steps,
-                  pretrain=args.pretrain, progress=progress, say=say, jobs=args.jobs)
+                  pretrain=args.pretrain, progress=progress, say=say, jobs=args.jobs,
+                  precision=args.precision)
     if not args.quiet:
         for a in agents:
             vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
@@ -135,9 +136,12 @@ def register(subparsers) -> None:
                     help="skill-chaining episodes whose skills the pre_learned agents get "
                          "(default --episodes; the paper: 250)")
     ln.add_argument("--jobs", type=int, default=None,
-                    help="1 or 2 processes: with 2, skill chaining and the pre-learned agents "
-                         "learn in this one and the other agents in a second, one core each "
+                    help="1 or 2 processes: with 2, each agent's first half of the runs "
+                         "learns in this one and the second half in a second, one core each "
                          "(the same outputs; default 2 where two cores are available)")
+    ln.add_argument("--precision", choices=("float32", "float64"), default="float32",
+                    help="the learners' floating-point precision (the simulator is always "
+                         "float64; float32, the default, is about 2x faster)")
     ln.add_argument("--paper", action="store_true",
                     help="the paper's setting: 100 runs x 150 episodes, --pretrain 250, "
                          "5 pairs' trees (overrides --runs, --episodes, --pretrain)")

@@ -62,7 +62,7 @@ from cst_bayes.options.option import (
 
 __all__ = ["Task", "AgentConfig", "Agent", "EpisodeResult", "make_agent",
            "episode", "episode_init", "episode_step", "episode_running", "episode_result",
-           "egreedy", "available", "option_features"]
+           "batch_episode", "egreedy", "available", "option_features"]
 
 
 class Task(NamedTuple):
@@ -340,3 +340,36 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
                              lambda c: episode_step(task, cfg, c, record), init)
     return episode_result(cfg, out, record)
 
+
+
+def batch_episode(task: Task, cfg: AgentConfig, agents: Agent, keys, record: bool = False
+                  ) -> EpisodeResult:
+    """One episode of each of ``B`` agents (a batch: every leaf of ``agents`` and ``keys``
+    has a leading ``B`` axis); the same results as ``jax.vmap(episode)``, faster with
+    ``record``.
+
+    ``jax.vmap`` of a ``while_loop`` whose condition differs between runs selects every run's
+    whole carry after each step (finished runs keep theirs), the recorded path included: a
+    copy of ``(B, max_steps + 1, d)`` a step. Here the loop runs while any run has steps left;
+    a finished run's step is undone field by field, and the path gets one row a run in place:
+    the next observation for a running run, for a finished run its own row ``t`` again (which
+    already holds that observation).
+    """
+    observe = task.observe or task.features
+    init = jax.vmap(lambda a, k: episode_init(task, cfg, a, k, record))(agents, keys)
+
+    def one(c):
+        running = episode_running(cfg, c)
+        path = c.pop("path", None)
+        new = episode_step(task, cfg, c, record=False)
+        out = jax.tree.map(lambda n, o: jnp.where(running, n, o), new, c)
+        if path is not None:
+            row = jnp.where(running, observe(new["env"]), observe(c["env"]))
+            out["path"] = jax.lax.dynamic_update_slice(path, row[None, :], (out["t"], 0))
+        return out
+
+    def cond(c):
+        return jnp.any(jax.vmap(lambda x: episode_running(cfg, x))(c))
+
+    out = jax.lax.while_loop(cond, jax.vmap(one), init)
+    return jax.vmap(lambda o: episode_result(cfg, o, record))(out)

@@ -152,13 +152,14 @@ def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
 
 @pytest.mark.slow
 def test_two_processes_give_the_same_outputs_as_one(tmp_path):
-    """``jobs=2`` (CST in a second process, skill chaining and the pre-learned agents here)
-    writes the same curves, steps and learned-skill counts as ``jobs=1``: 2 runs x 3 episodes,
-    cap 300, gestation counted on the default chain settings."""
+    """``jobs=2`` (run 0 of every agent here, run 1 in a second process) writes the same
+    curves, steps and learned-skill counts as ``jobs=1``: 2 runs x 3 episodes, cap 300,
+    gestation counted on the default chain settings."""
     from cst_bayes.domains.pinball.figure11 import run
 
     kw = {"runs": 2, "episodes": 3, "agents": ("cst", "skill_chaining", "pre_learned"),
           "seed": 1, "trees": TREES, "max_steps": 300, "pretrain": 4}
+    tags = ("[runs 0-0]", "[runs 1-1]")
     seen: list[tuple[str, int, int]] = []
     one = run(tmp_path / "one", jobs=1, **kw)
     two = run(tmp_path / "two", jobs=2, progress=lambda *a: seen.append(a), **kw)
@@ -168,9 +169,11 @@ def test_two_processes_give_the_same_outputs_as_one(tmp_path):
     assert (tmp_path / "one" / "curves.csv").read_text() == (
         tmp_path / "two" / "curves.csv").read_text()
     # progress from both processes, one call per episode (skill chaining runs 4, for pretrain)
-    assert sorted(seen) == sorted([("cst", e, 3) for e in (1, 2, 3)]
-                                  + [("skill_chaining", e, 4) for e in (1, 2, 3, 4)]
-                                  + [("pre_learned", e, 3) for e in (1, 2, 3)])
+    assert sorted(seen) == sorted([(f"cst {t}", e, 3) for e in (1, 2, 3) for t in tags]
+                                  + [(f"skill_chaining {t}", e, 4) for e in (1, 2, 3, 4)
+                                     for t in tags]
+                                  + [(f"pre_learned {t}", e, 3) for e in (1, 2, 3)
+                                     for t in tags])
     with pytest.raises(Exception, match="--jobs"):
         run(tmp_path / "bad", jobs=3, **kw)
 

@@ -207,3 +207,51 @@ def test_a_negative_lowers_the_score_at_its_state_by_rate_times_the_probability(
     assert z1[1] == z0[1]  # other options untouched
     off = add_negative(opts, 0, phi, 0.5, enabled=False)
     np.testing.assert_array_equal(off.init_w, opts.init_w)
+
+
+@pytest.mark.parametrize("d,order", [(1, 0), (1, 4), (2, 3), (4, 3), (3, 5)])
+def test_full_basis_equals_the_cosine_formula(d, order):
+    """The product-of-harmonics basis against ``cos(pi C x)`` (Eq. 1), in the same order, at
+    random points and the corners of the unit cube (float64; tolerance: rounding of the
+    ``3 d`` multiplications per function)."""
+    from cst_bayes.options.fourier import coefficients, features, full_basis
+
+    rng = np.random.default_rng(d * 10 + order)
+    X = np.concatenate([rng.uniform(size=(20, d)), np.zeros((1, d)), np.ones((1, d))])
+    with jax.enable_x64(True):
+        C = coefficients(d, order)
+        want = np.stack([np.asarray(features(jnp.asarray(x), C)) for x in X])
+        got = np.asarray(full_basis(jnp.asarray(X), order))
+        assert got.shape == (len(X), (order + 1) ** d)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+        one = np.asarray(full_basis(jnp.asarray(X[0]), order))  # a single state, (F,)
+        np.testing.assert_allclose(one, want[0], atol=1e-12)
+    with pytest.raises(ValueError, match="order"):
+        full_basis(np.zeros(2), -1)
+
+
+@float64
+@pytest.mark.parametrize("record", [False, True])
+def test_batch_episode_equals_vmapped_episodes(record):
+    """``batch_episode`` (one loop over the batch, a finished run's step undone, the path
+    written in place) gives exactly ``vmap(episode)``'s results, with runs that end at
+    different steps (8 runs of the corridor with its two options, exploring: some
+    reach the end, some hit the cap of 12), agents included, over 3 chained episodes."""
+    from cst_bayes.options.agent import batch_episode
+
+    task = corridor()
+    cfg = AgentConfig(alpha=0.5, option_alpha=0.5, epsilon=0.5, option_epsilon=0.3,
+                      budget=6, max_steps=12, goal_reward=G, lam=0.9, option_lam=0.9)
+    one = make_agent(options_for_corridor(), 2, jnp.ones(N))
+    agents = jax.tree.map(lambda x: jnp.stack([x] * 8), one)
+    a_ref, a_new = agents, agents
+    steps = []
+    for e in range(3):
+        keys = jax.random.split(jax.random.PRNGKey(e), 8)
+        ref = jax.vmap(lambda a, k: episode(task, cfg, a, k, record=record))(a_ref, keys)
+        new = batch_episode(task, cfg, a_new, keys, record=record)
+        for x, y in zip(jax.tree.leaves(ref), jax.tree.leaves(new), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        a_ref, a_new = ref.agent, new.agent
+        steps += np.asarray(ref.steps).tolist()
+    assert min(steps) < cfg.max_steps and max(steps) == cfg.max_steps  # runs end apart

@@ -105,32 +105,35 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     return buf.getvalue()
 
 
-CHAINED = ("skill_chaining", "pre_learned")
-"""The agents :func:`run` keeps in one process: the pre-learned agents need skill chaining's
-skills (one skill-chaining run serves both)."""
-
-
 def _worker_learn(args: tuple, queue) -> dict[str, Any]:
     """The second process's part of :func:`_learn_split` (module level: ``spawn`` pickles it)."""
     from cst_bayes.domains.pinball.learning import learn
 
-    agents, runs, episodes, trees, pinball_map, kw, core = args
+    agents, runs, first, episodes, trees, pinball_map, kw, core = args
     if core is not None:
         os.sched_setaffinity(0, {core})
+    tag = _runs_tag(first, runs)
 
     def progress(agent: str, e: int, n: int) -> None:
-        queue.put((agent, e, n))
+        queue.put((f"{agent} {tag}", e, n))
 
     try:
-        return learn(agents, runs, episodes, trees, pinball_map, progress=progress, **kw)
+        return learn(agents, runs, episodes, trees, pinball_map, progress=progress,
+                     first_run=first, **kw)
     finally:
         queue.put(None)
 
 
-def _learn_split(chained, others, runs, episodes, trees, pinball_map, kw, progress):
-    """:func:`~.learning.learn` of ``others`` in a second (``spawn``) process pinned to one
-    core and of ``chained`` here, pinned to another; the second process's progress is relayed
-    through a queue to ``progress``; returns the merged result."""
+def _runs_tag(first: int, runs: int) -> str:
+    return f"[runs {first}-{first + runs - 1}]"
+
+
+def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress):
+    """:func:`~.learning.learn` of every agent, the first ``ceil(runs / 2)`` runs here and
+    the others in a second (``spawn``) process, each pinned to its own core; the second
+    process's progress is relayed through a queue to ``progress`` (each process's agents are
+    tagged with their runs); returns the merged result (runs concatenated in order; an agent's
+    seconds are the longer of the two processes')."""
     import multiprocessing
     import threading
     from concurrent.futures import ProcessPoolExecutor
@@ -139,6 +142,13 @@ def _learn_split(chained, others, runs, episodes, trees, pinball_map, kw, progre
 
     cores = sorted(os.sched_getaffinity(0))
     mine, theirs = (cores[0], cores[1]) if len(cores) >= 2 else (None, None)
+    n_here = (runs + 1) // 2
+    tag = _runs_tag(0, n_here)
+
+    def progress_here(agent: str, e: int, n: int) -> None:
+        if progress is not None:
+            progress(f"{agent} {tag}", e, n)
+
     ctx = multiprocessing.get_context("spawn")
     with ctx.Manager() as manager, ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
         queue = manager.Queue()
@@ -150,20 +160,26 @@ def _learn_split(chained, others, runs, episodes, trees, pinball_map, kw, progre
 
         reader = threading.Thread(target=relay, daemon=True)
         reader.start()
-        fut = pool.submit(_worker_learn, (others, runs, episodes, trees, pinball_map, kw,
-                                          theirs), queue)
+        fut = pool.submit(_worker_learn, (agents, runs - n_here, n_here, episodes, trees,
+                                          pinball_map, kw, theirs), queue)
         before = os.sched_getaffinity(0)
         try:
             if mine is not None:
                 os.sched_setaffinity(0, {mine})
-            here = learn(chained, runs, episodes, trees, pinball_map, progress=progress, **kw)
+            here = learn(agents, n_here, episodes, trees, pinball_map, progress=progress_here,
+                         **kw)
         finally:
             os.sched_setaffinity(0, before)
         there = fut.result()
         reader.join(timeout=10)
     merged: dict[str, Any] = {}
-    for key in set(here) | set(there):
-        merged[key] = {**there.get(key, {}), **here.get(key, {})}
+    for key, part in here.items():
+        if key == "seconds":
+            merged[key] = {a: max(v, there[key][a]) for a, v in part.items()}
+        elif key in ("returns", "steps"):
+            merged[key] = {a: np.concatenate([v, there[key][a]]) for a, v in part.items()}
+        else:  # per-run lists
+            merged[key] = {a: list(v) + list(there[key][a]) for a, v in part.items()}
     return merged
 
 
@@ -172,13 +188,14 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
         trees: str | Path | None = None, pairs: int = 1, max_steps: int | None = None,
         pretrain: int | None = None,
         progress: Callable[[str, int, int], None] | None = None,
-        say: Callable[[str], None] | None = None, jobs: int | None = None) -> dict[str, Any]:
+        say: Callable[[str], None] | None = None, jobs: int | None = None,
+        precision: str = "float32") -> dict[str, Any]:
     """Run the learning experiment and write its outputs into ``out``.
 
-    With ``jobs=2`` the agents are learned in two processes, one core each: skill chaining and
-    the pre-learned agents (which need its skills) in this one, the others (CST, flat, replay
-    chaining) in a second (:func:`_learn_split`). The runs are pure functions of the seed, so
-    the outputs are the same as with ``jobs=1`` (the tests compare them).
+    With ``jobs=2`` the runs are learned in two processes, one core each: the first half of
+    every agent's runs in this one, the second half in a second (:func:`_learn_split`). A
+    run's episodes depend only on the seed and its number, so the outputs are the same as
+    with ``jobs=1`` (the tests compare them).
 
     Args:
         out: output folder.
@@ -194,8 +211,10 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
             ``episodes``; the paper: 250).
         progress: ``(agent, episode, episodes)`` after each episode.
         say: one line per stage.
-        jobs: 1 or 2 processes (None: 2 where this process may use two or more cores and both
-            groups have agents, else 1).
+        jobs: 1 or 2 processes (None: 2 where this process may use two or more cores and
+            there are two or more runs, else 1).
+        precision: the learners' precision, ``"float32"`` or ``"float64"``
+            (:data:`~.learning.PRECISION`; the simulator is float64 either way).
     """
     from cst_bayes.domains.pinball.experiment import MAP
     from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
@@ -214,13 +233,13 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
     cfg = AGENT if max_steps is None else AGENT._replace(max_steps=int(max_steps))
     if cfg.max_steps < 1:
         raise ConfigError(f"--max-steps must be >= 1, got {cfg.max_steps}")
+    if precision not in ("float32", "float64"):
+        raise ConfigError(f"--precision must be float32 or float64, got {precision!r}")
     if jobs is not None and jobs not in (1, 2):
         raise ConfigError(f"--jobs must be 1 or 2, got {jobs}")
-    chained = [a for a in agents if a in CHAINED]
-    others = [a for a in agents if a not in CHAINED]
     if jobs is None:
         jobs = 2 if len(os.sched_getaffinity(0)) >= 2 else 1
-    if not chained or not others:
+    if runs < 2:
         jobs = 1
     tell = say or (lambda msg: None)
     t0 = time.perf_counter()
@@ -235,10 +254,11 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
         run_trees(trees, pairs=pairs, seed=seed, progress=say, figures=False)
     skill_trees = load_trees(trees, sim)
     tell(f"{len(skill_trees)} tree(s): {[len(t) for t in skill_trees]} skills")
-    kw = {"seed": seed, "cfg": cfg, "pretrain": pretrain}
+    kw = {"seed": seed, "cfg": cfg, "pretrain": pretrain, "precision": precision}
     if jobs == 2:
-        tell(f"learning {', '.join(others)} in a second process, {', '.join(chained)} here")
-        res = _learn_split(chained, others, runs, episodes, skill_trees, m, kw, progress)
+        tell(f"learning runs 0-{(runs + 1) // 2 - 1} here and {(runs + 1) // 2}-{runs - 1} "
+             f"in a second process")
+        res = _learn_split(list(agents), runs, episodes, skill_trees, m, kw, progress)
     else:
         res = learn(agents, runs, episodes, skill_trees, m, progress=progress, **kw)
     curves = {a: res["returns"][a].mean(axis=0) for a in agents}
@@ -255,7 +275,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
         "chains": res["chains"],
         "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
                      "pretrain": episodes if pretrain is None else pretrain,
-                     "seed": seed, "map": MAP},
+                     "seed": seed, "map": MAP, "precision": precision},
         "jobs": jobs,
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},
                     "total": round(time.perf_counter() - t0, 1)},

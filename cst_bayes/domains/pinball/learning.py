@@ -60,8 +60,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cst_bayes.options import AgentConfig, Task, Transitions, episode, make_agent, make_options
+from cst_bayes.options import (
+    AgentConfig,
+    Task,
+    Transitions,
+    episode,
+    make_agent,
+    make_options,
+)
 from cst_bayes.options import replay as replay_options
+from cst_bayes.options.agent import batch_episode
 from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, full_basis, rate_scale
 from cst_bayes.options.option import to_box
@@ -316,14 +324,24 @@ def _stack(sets):
     return jax.tree.map(lambda *x: jnp.stack(x), *sets)
 
 
-def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None):
-    """``episodes`` vmapped episodes of ``runs`` agents; ``after(agent, res) -> agent`` runs
-    between episodes (skill chaining's bookkeeping; it gets the recorded paths)."""
-    run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k, record=after is not None)))
+def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None,
+              first_run: int = 0):
+    """``episodes`` batched episodes of ``runs`` agents; ``after(agent, res) -> agent`` runs
+    between episodes (skill chaining's bookkeeping; it gets the recorded paths).
+
+    Run ``r`` (``first_run <= r < first_run + runs``) draws episode ``e``'s key from
+    ``fold_in(fold_in(PRNGKey(seed), e), r)``, so a run's episodes do not depend on which other
+    runs share its batch (the runs can be split between processes)."""
+    if after is None:
+        run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
+    else:  # the recorded path: batch_episode writes it in place (1.5x faster than vmap)
+        run = jax.jit(lambda ag, k: batch_episode(task, cfg, ag, k, record=True))
     key = jax.random.PRNGKey(seed)
+    ids = jnp.arange(first_run, first_run + runs)
     rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
     for e in range(episodes):
-        keys = jax.random.split(jax.random.fold_in(key, e), runs)
+        ke = jax.random.fold_in(key, e)
+        keys = jax.vmap(lambda r, ke=ke: jax.random.fold_in(ke, r))(ids)
         res = run(agent, keys)
         agent = res.agent
         rets[:, e] = np.asarray(res.ret)
@@ -396,17 +414,21 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           pinball_map, seed: int = 0, cfg: AgentConfig = AGENT,
           progress: Callable[[str, int, int], None] | None = None,
           replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
-          pretrain: int | None = None, precision: str = PRECISION) -> dict[str, Any]:
+          pretrain: int | None = None, precision: str = PRECISION,
+          first_run: int = 0) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
     "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
     {"skill_chaining": [ChainState per run]}}``; runs are vmapped.
 
-    CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r`` is given the skills
-    that skill-chaining run ``r`` learned in ``pretrain`` episodes (default ``episodes``; the
-    paper: 250) without its top-level values; when ``skill_chaining`` is also asked for (before
-    ``pre_learned``), its run lasts ``max(episodes, pretrain)`` episodes, its curve is the first
-    ``episodes`` and the pre-learned agents get its skills (no second pre-training; the
-    ``chains`` count is then after ``pretrain`` episodes). The learners run in ``precision``
+    The runs are numbered ``first_run .. first_run + runs - 1``; run ``r``'s episodes depend
+    only on ``seed`` and ``r`` (:func:`_episodes`), so runs split between calls give the same
+    curves as one call. CST run ``r`` uses tree ``r % len(trees)``. ``pre_learned`` run ``r``
+    is given the skills that skill-chaining run ``r`` learned in ``pretrain`` episodes
+    (default ``episodes``; the paper: 250) without its top-level values; when
+    ``skill_chaining`` is also asked for (before ``pre_learned``), its run lasts
+    ``max(episodes, pretrain)`` episodes, its curve is the first ``episodes`` and the
+    pre-learned agents get its skills (no second pre-training; the ``chains`` count is then
+    after ``pretrain`` episodes). The learners run in ``precision``
     (:data:`PRECISION`).
     """
     dt = _dtype(precision)
@@ -416,6 +438,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     F = len(C)
     starts = np.array([[x, y, 0.0, 0.0] for x, y in pinball_map.starts])
     pretrain = episodes if pretrain is None else int(pretrain)
+    run_ids = range(first_run, first_run + runs)
     out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}, "chains": {}}
     chained: dict[str, Any] = {}
 
@@ -428,7 +451,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         if q_init is not None:  # (runs, A, F): the primitive actions' initial values
             agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init.astype(dt)))
         agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
-                                       after=_chainer(C, starts, chain, states))
+                                       after=_chainer(C, starts, chain, states),
+                                       first_run=first_run)
         return agent, rets, steps, states
 
     for name in agents:
@@ -438,7 +462,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 pad = max(len(t) for t in trees)
                 sets = [cst_options(t, C, A, cfg, pad_to=pad, replay_alpha=replay_alpha)
                         for t in trees]
-                opts = _stack([sets[r % len(sets)] for r in range(runs)])
+                opts = _stack([sets[r % len(sets)] for r in run_ids])
             elif name == "flat":
                 one = make_options(jnp.zeros((0, F)), jnp.zeros(0), np.zeros(0, int), A)
                 opts = _stack([one] * runs)
@@ -458,7 +482,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 # Section 5.3's side remark: replay the whole demonstrations into the task's
                 # (primitive-action) values, then skill chaining
                 flat_q = [task_replay(t, C, A, cfg) for t in trees]
-                q0 = jnp.stack([flat_q[r % len(flat_q)] for r in range(runs)])
+                q0 = jnp.stack([flat_q[r % len(flat_q)] for r in run_ids])
                 agent, rets, steps, states = skill_chaining(episodes, name, progress, q0)
                 out["returns"][name], out["steps"][name] = rets, steps
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
@@ -478,7 +502,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
             agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(opts, dt))
-            _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress)
+            _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress,
+                                       first_run=first_run)
         out["returns"][name] = rets
         out["steps"][name] = steps
         out["seconds"][name] = time.perf_counter() - t0
