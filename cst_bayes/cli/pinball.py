@@ -128,7 +128,7 @@ def register(subparsers) -> None:
                     "--paper is Section 5.3's 100 runs x 150 episodes, 5 trees, 250 "
                     "pre-training episodes.")
     ln.add_argument("--runs", type=int, default=10, help="runs per agent (default 10)")
-    ln.add_argument("--episodes", type=int, default=30, help="episodes per run (default 30)")
+    ln.add_argument("--episodes", type=int, default=60, help="episodes per run (default 60)")
     ln.add_argument("--agents", default="cst,skill_chaining,pre_learned",
                     help="comma-separated agents from cst, skill_chaining, pre_learned, flat, "
                          "replay_chaining (default cst,skill_chaining,pre_learned)")

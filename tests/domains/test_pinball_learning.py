@@ -138,7 +138,7 @@ def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
     assert data["runs"] == 2 and len(data["curves"]["cst"]) == 3 and set(data["ci95"]) == {
         "cst", "flat"}
     rows = [r.split(",") for r in (tmp_path / "a" / "curves.csv").read_text().splitlines()]
-    assert rows[0] == ["agent", "run", "episode", "return", "steps"]
+    assert rows[0] == ["agent", "run", "episode", "return", "steps", "reached"]
     assert len(rows) == 1 + 2 * 2 * 3
     for agent in ("cst", "flat"):
         R = np.array([[float(r[3]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
@@ -147,6 +147,11 @@ def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
         half = stats.t.ppf(0.975, 1) * R.std(axis=1, ddof=1) / np.sqrt(2)
         np.testing.assert_allclose(data["ci95"][agent], half, atol=0.01)
         assert all(int(r[4]) <= 300 for r in rows[1:] if r[0] == agent)
+        # an episode ends before the cap only in the hole
+        assert all(int(r[5]) == 1 for r in rows[1:] if r[0] == agent and int(r[4]) < 300)
+        D = np.array([[int(r[5]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
+                      for e in (1, 2, 3)])
+        np.testing.assert_allclose(data["reached"][agent], D.mean(axis=1))
     assert (tmp_path / "a" / "figure11.png").stat().st_size > 1000
 
 

@@ -5,10 +5,12 @@
 
 * ``summary.json``: ``{"runs", "episodes", "agents", "curves": {agent: [mean return per
   episode]}, "ci95": {agent: [half-width]}, "at": {agent: {episode: mean}}, "steps": {agent:
-  [mean steps per episode]}, "trees", "chains": {agent: [learned skills per run]},
-  "settings", "seconds"}``;
-* ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps``;
-* ``figure11.png``: the mean curves with their 95% bands.
+  [mean steps per episode]}, "reached": {agent: [share of runs in the hole per episode]},
+  "trees", "chains": {agent: [learned skills per run]}, "settings", "jobs", "seconds"}``;
+* ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps,
+  reached`` (1 when the episode ended in the hole);
+* ``figure11.png``: the mean curves with their 95% bands, and below them the share of runs
+  that reached the hole in each episode.
 
 The 95% band is the t interval of the mean over runs, ``mean +- t_{0.975, runs-1} sd /
 sqrt(runs)``.
@@ -74,7 +76,11 @@ def ci95(returns: np.ndarray) -> np.ndarray:
     return stats.t.ppf(0.975, n - 1) * returns.std(axis=0, ddof=1) / np.sqrt(n)
 
 
-def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: int) -> bytes:
+def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: int,
+            reached: dict[str, np.ndarray] | None = None) -> bytes:
+    """The learning curves with their bands; below them (``reached``), the share of runs whose
+    episode ended in the hole (a return can rise without reaching the hole: coasting costs 1
+    a step, a thrust 5)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,7 +89,11 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
     labels = {"cst": "CST", "skill_chaining": "Skill chaining",
               "pre_learned": "Pre-learned skills", "flat": "Flat (no options)",
               "replay_chaining": "Replay, then skill chaining"}
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    if reached is None:
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    else:
+        fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6.5, 6.4), sharex=True,
+                                      height_ratios=(2.2, 1))
     names = list(curves)
     for k, name in enumerate(names):
         mean = curves[name]
@@ -95,10 +105,18 @@ def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: i
             label += f" (= {same[-1]}, drawn over it)"
         ax.plot(x, mean, label=label)
         ax.fill_between(x, mean - bands[name], mean + bands[name], alpha=0.25)
-    ax.set_xlabel("Episode")
     ax.set_ylabel("Return")
     ax.set_title(f"Learning curves on Pinball, {runs} runs, 95% bands (cf. Figure 11)")
     ax.legend()
+    if reached is None:
+        ax.set_xlabel("Episode")
+    else:
+        for name in names:
+            ax2.plot(np.arange(1, len(reached[name]) + 1), reached[name],
+                     label=labels.get(name, name))
+        ax2.set_ylim(-0.03, 1.03)
+        ax2.set_xlabel("Episode")
+        ax2.set_ylabel("Share in the hole")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -176,14 +194,14 @@ def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress):
     for key, part in here.items():
         if key == "seconds":
             merged[key] = {a: max(v, there[key][a]) for a, v in part.items()}
-        elif key in ("returns", "steps"):
+        elif key in ("returns", "steps", "reached"):
             merged[key] = {a: np.concatenate([v, there[key][a]]) for a, v in part.items()}
         else:  # per-run lists
             merged[key] = {a: list(v) + list(there[key][a]) for a, v in part.items()}
     return merged
 
 
-def run(out: str | Path, runs: int = 10, episodes: int = 30,
+def run(out: str | Path, runs: int = 10, episodes: int = 60,
         agents: Sequence[str] = ("cst", "skill_chaining", "pre_learned"), seed: int = 0,
         trees: str | Path | None = None, pairs: int = 1, max_steps: int | None = None,
         pretrain: int | None = None,
@@ -262,6 +280,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
     else:
         res = learn(agents, runs, episodes, skill_trees, m, progress=progress, **kw)
     curves = {a: res["returns"][a].mean(axis=0) for a in agents}
+    reached = {a: res["reached"][a].mean(axis=0) for a in agents}
     bands = {a: ci95(res["returns"][a]) for a in agents}
     at = {a: {str(e): round(float(curves[a][e - 1]), 1) for e in REPORT_EPISODES
               if e <= episodes} for a in agents}
@@ -271,6 +290,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
         "ci95": {a: [round(float(v), 2) for v in bands[a]] for a in agents},
         "at": at,
         "steps": {a: [round(float(v), 1) for v in res["steps"][a].mean(axis=0)] for a in agents},
+        "reached": {a: [round(float(v), 3) for v in reached[a]] for a in agents},
         "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees]},
         "chains": res["chains"],
         "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
@@ -280,12 +300,13 @@ def run(out: str | Path, runs: int = 10, episodes: int = 30,
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},
                     "total": round(time.perf_counter() - t0, 1)},
     }
-    rows = ["agent,run,episode,return,steps"]
+    rows = ["agent,run,episode,return,steps,reached"]
     for a in agents:
-        R, S = res["returns"][a], res["steps"][a]
+        R, S, D = res["returns"][a], res["steps"][a], res["reached"][a]
         for r in range(runs):
-            rows += [f"{a},{r},{e + 1},{R[r, e]:.1f},{S[r, e]}" for e in range(episodes)]
-    png = _figure(curves, bands, runs)
+            rows += [f"{a},{r},{e + 1},{R[r, e]:.1f},{S[r, e]},{int(D[r, e])}"
+                     for e in range(episodes)]
+    png = _figure(curves, bands, runs, reached)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "curves.csv", "\n".join(rows) + "\n")
     atomic_write(out / "figure11.png", png)

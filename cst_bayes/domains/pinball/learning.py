@@ -339,6 +339,7 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
     key = jax.random.PRNGKey(seed)
     ids = jnp.arange(first_run, first_run + runs)
     rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
+    done = np.zeros((runs, episodes), bool)
     for e in range(episodes):
         ke = jax.random.fold_in(key, e)
         keys = jax.vmap(lambda r, ke=ke: jax.random.fold_in(ke, r))(ids)
@@ -346,11 +347,12 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
         agent = res.agent
         rets[:, e] = np.asarray(res.ret)
         steps[:, e] = np.asarray(res.steps)
+        done[:, e] = np.asarray(res.done)
         if after is not None:
             agent = after(agent, res)
         if progress is not None:
             progress(name, e + 1, episodes)
-    return agent, rets, steps
+    return agent, rets, steps, done
 
 
 def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
@@ -417,6 +419,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           pretrain: int | None = None, precision: str = PRECISION,
           first_run: int = 0) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
+    "reached": {name: (runs, episodes) bool, the episode ended in the hole},
     "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
     {"skill_chaining": [ChainState per run]}}``; runs are vmapped.
 
@@ -439,7 +442,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     starts = np.array([[x, y, 0.0, 0.0] for x, y in pinball_map.starts])
     pretrain = episodes if pretrain is None else int(pretrain)
     run_ids = range(first_run, first_run + runs)
-    out: dict[str, Any] = {"returns": {}, "steps": {}, "seconds": {}, "chains": {}}
+    out: dict[str, Any] = {"returns": {}, "steps": {}, "reached": {}, "seconds": {},
+                           "chains": {}}
     chained: dict[str, Any] = {}
 
     def skill_chaining(n_ep, name, prog, q_init=None):
@@ -450,10 +454,10 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(_stack([one] * runs), dt))
         if q_init is not None:  # (runs, A, F): the primitive actions' initial values
             agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init.astype(dt)))
-        agent, rets, steps = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
-                                       after=_chainer(C, starts, chain, states),
-                                       first_run=first_run)
-        return agent, rets, steps, states
+        agent, rets, steps, done = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
+                                             after=_chainer(C, starts, chain, states),
+                                             first_run=first_run)
+        return agent, rets, steps, done, states
 
     for name in agents:
         t0 = time.perf_counter()
@@ -470,10 +474,10 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 # one run serves both when the pre-learned agents need more episodes: its first
                 # `episodes` are exactly a shorter run's (each episode's key is fold_in(seed, e))
                 n = max(episodes, pretrain) if "pre_learned" in agents else episodes
-                agent, rets, steps, states = skill_chaining(n, name, progress)
+                agent, rets, steps, done, states = skill_chaining(n, name, progress)
                 chained[name] = (n, agent, states)
-                rets, steps = rets[:, :episodes], steps[:, :episodes]
-                out["returns"][name], out["steps"][name] = rets, steps
+                out["returns"][name], out["steps"][name] = rets[:, :episodes], steps[:, :episodes]
+                out["reached"][name] = done[:, :episodes]
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
                 out.setdefault("chain_states", {})[name] = states
                 out["seconds"][name] = time.perf_counter() - t0
@@ -483,8 +487,9 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 # (primitive-action) values, then skill chaining
                 flat_q = [task_replay(t, C, A, cfg) for t in trees]
                 q0 = jnp.stack([flat_q[r % len(flat_q)] for r in run_ids])
-                agent, rets, steps, states = skill_chaining(episodes, name, progress, q0)
+                agent, rets, steps, done, states = skill_chaining(episodes, name, progress, q0)
                 out["returns"][name], out["steps"][name] = rets, steps
+                out["reached"][name] = done
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
                 out["seconds"][name] = time.perf_counter() - t0
                 continue
@@ -492,7 +497,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 if "skill_chaining" in chained and chained["skill_chaining"][0] == pretrain:
                     _, sc_agent, states = chained["skill_chaining"]
                 else:
-                    sc_agent, _, _, states = skill_chaining(pretrain, "pre-training", progress)
+                    sc_agent, _, _, _, states = skill_chaining(pretrain, "pre-training",
+                                                               progress)
                 learned = np.stack([s.learned() for s in states])
                 o = sc_agent.options
                 opts = o._replace(
@@ -502,9 +508,10 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
             agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(opts, dt))
-            _, rets, steps = _episodes(task, cfg, agent, name, runs, episodes, seed, progress,
-                                       first_run=first_run)
+            _, rets, steps, done = _episodes(task, cfg, agent, name, runs, episodes, seed,
+                                             progress, first_run=first_run)
         out["returns"][name] = rets
         out["steps"][name] = steps
+        out["reached"][name] = done
         out["seconds"][name] = time.perf_counter() - t0
     return out
