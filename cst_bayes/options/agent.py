@@ -341,7 +341,6 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
     return episode_result(cfg, out, record)
 
 
-
 def batch_episode(task: Task, cfg: AgentConfig, agents: Agent, keys, record: bool = False
                   ) -> EpisodeResult:
     """One episode of each of ``B`` agents (a batch: every leaf of ``agents`` and ``keys``

@@ -98,7 +98,7 @@ AGENTS = ("cst", "skill_chaining", "pre_learned", "flat", "replay_chaining")
 
 PRECISION = "float32"
 """The learners' floating-point precision (values, traces, features, initiation sets); the
-simulator stays in float64. Float32 made a CST agent's learning step 1.4x (10 runs) to 1.9x
+simulator stays in float64. Float32 made a CST agent's learning step 1.4x (10 runs) to 2.1x
 (100 runs) faster than float64 (``benchmarks/bench_options.py``), and linear TD with a +10,000
 bonus needs no more than float32's 7 digits (every return, a sum of integers below 2^24, is
 exact). ``learn(..., precision="float64")`` runs the learners in float64."""
