@@ -1,4 +1,5 @@
-"""``cst-bayes pinball trees|record|learn``: the Pinball experiment (Section 5) and human play.
+"""``cst-bayes pinball trees|record|learn|combine``: the Pinball experiment (Section 5), human
+play.
 
 Registering imports nothing heavy: JAX, matplotlib and the domain load when a subcommand runs.
 """
@@ -42,6 +43,18 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_range(text: str | None) -> tuple[int, int] | None:
+    """``"A-B"`` -> ``(A, B)``; None stays None."""
+    if text is None:
+        return None
+    from cst_bayes.errors import ConfigError
+
+    a, sep, b = text.partition("-")
+    if not sep or not a.strip().isdigit() or not b.strip().isdigit():
+        raise ConfigError(f"--only-runs must be A-B (two run numbers, e.g. 20-39), got {text!r}")
+    return int(a), int(b)
+
+
 def _learn(args: argparse.Namespace) -> int:
     from cst_bayes.domains.pinball.figure11 import run
 
@@ -73,7 +86,7 @@ def _learn(args: argparse.Namespace) -> int:
     summary = run(args.out, runs=args.runs, episodes=args.episodes, agents=agents,
                   seed=args.seed, trees=args.trees, pairs=args.pairs, max_steps=args.max_steps,
                   pretrain=args.pretrain, progress=progress, say=say, jobs=args.jobs,
-                  precision=args.precision)
+                  precision=args.precision, only_runs=_run_range(args.only_runs))
     if not args.quiet:
         for a in agents:
             vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
@@ -82,8 +95,27 @@ def _learn(args: argparse.Namespace) -> int:
     return 0
 
 
+def _combine(args: argparse.Namespace) -> int:
+    from cst_bayes.domains.pinball.combine import combine
+
+    summary = combine(args.parts, args.out, partial=args.partial)
+    if not summary["same_code"]:
+        print("note: the parts come from different commits or JAX versions (summary.json "
+              "'parts' -> 'code'); they are one experiment only if no change between them "
+              "altered a run's arithmetic", file=sys.stderr)
+    if not args.quiet:
+        for a in summary["agents"]:
+            vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
+            print(f"{a}: {vals}")
+        of = summary["of_runs"]
+        held = "all" if summary["complete"] else f"runs {summary['run_ids']} of"
+        print(f"{held} {of if of is not None else '?'} runs from {len(args.parts)} part(s), "
+              f"{summary['seconds']['total']:.0f} s in all; outputs in {args.out}")
+    return 0
+
+
 def register(subparsers) -> None:
-    """Add the ``pinball`` subcommand group (``trees``, ``record``, ``learn``)."""
+    """Add the ``pinball`` subcommand group (``trees``, ``record``, ``learn``, ``combine``)."""
     p = subparsers.add_parser(
         "pinball", help="the Pinball experiment (Section 5): expert pairs, skill trees",
         description="Pinball (Section 5 of the paper): build skill trees from expert "
@@ -145,6 +177,11 @@ def register(subparsers) -> None:
     ln.add_argument("--paper", action="store_true",
                     help="the paper's setting: 100 runs x 150 episodes, --pretrain 250, "
                          "5 pairs' trees (overrides --runs, --episodes, --pretrain)")
+    ln.add_argument("--only-runs", default=None, metavar="A-B",
+                    help="learn only runs A to B (inclusive, numbered from 0) of the --runs: "
+                         "a part of the experiment, the same runs as in a whole one; join the "
+                         "parts with `cst-bayes pinball combine` (give every part the same "
+                         "--trees)")
     ln.add_argument("--seed", type=int, default=0, help="seed of the runs (and of built trees)")
     ln.add_argument("--trees", default=None, help="a `cst-bayes pinball trees` output folder")
     ln.add_argument("--pairs", type=int, default=1,
@@ -154,3 +191,17 @@ def register(subparsers) -> None:
     ln.add_argument("--out", default="out", help="output directory (default out/)")
     ln.add_argument("--quiet", action="store_true", help="no progress on stderr")
     ln.set_defaults(func=_learn)
+    c = sub.add_parser(
+        "combine", help="join the parts of one learning experiment (learn --only-runs)",
+        description="Join `cst-bayes pinball learn --only-runs A-B` output folders of one "
+                    "experiment (the same episodes, agents, settings and --trees; no run in "
+                    "two parts) into one: summary.json, curves.csv and figure11.png in --out, "
+                    "as a single learn over those runs writes them; the seconds are the "
+                    "parts' added up. Missing runs are an error (exit status 2, nothing "
+                    "written) unless --partial.")
+    c.add_argument("parts", nargs="+", metavar="PART", help="learn output folders")
+    c.add_argument("--out", required=True, help="the joined output folder (not a part)")
+    c.add_argument("--partial", action="store_true",
+                   help="join parts that do not hold all the experiment's runs")
+    c.add_argument("--quiet", action="store_true", help="print nothing")
+    c.set_defaults(func=_combine)

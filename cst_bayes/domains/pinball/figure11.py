@@ -6,9 +6,11 @@
 * ``summary.json``: ``{"runs", "episodes", "agents", "curves": {agent: [mean return per
   episode]}, "ci95": {agent: [half-width]}, "at": {agent: {episode: mean}}, "steps": {agent:
   [mean steps per episode]}, "reached": {agent: [share of runs in the hole per episode]},
-  "trees", "chains": {agent: [learned skills per run]}, "settings", "jobs", "seconds"}``;
+  "run_ids": "A-B", "of_runs", "trees": {"folder", "skills", "digest"}, "chains": {agent:
+  [learned skills per run]}, "settings", "jobs", "code" (:func:`provenance`), "seconds"}``;
 * ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps,
-  reached`` (1 when the episode ended in the hole);
+  reached`` (1 when the episode ended in the hole; ``run`` is the run's number in the
+  experiment, ``A..B`` for a part learned with ``only_runs``, which :mod:`.combine` joins);
 * ``figure11.png``: the mean curves with their 95% bands, and below them the share of runs
   that reached the hole in each episode.
 
@@ -28,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "run"]
+__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "trees_digest", "provenance", "run"]
 
 REPORT_EPISODES = (1, 5, 10, 20, 50, 150)
 """The episodes the issue asks the curves' values at (those within the run are reported)."""
@@ -74,6 +76,88 @@ def ci95(returns: np.ndarray) -> np.ndarray:
     if n < 2:
         return np.zeros(returns.shape[1])
     return stats.t.ppf(0.975, n - 1) * returns.std(axis=0, ddof=1) / np.sqrt(n)
+
+
+def trees_digest(folder: str | Path) -> str:
+    """SHA-256 of a trees folder's ``tree*.json`` (with and without the bias) and
+    ``demo{i}.csv`` files (names and bytes, in name order): parts of one experiment must have
+    learned from the same trees."""
+    import hashlib
+
+    h = hashlib.sha256()
+    folder = Path(folder)
+    files = sorted([*folder.glob("tree[0-9]*.json"), *folder.glob("demo[0-9]*.csv")],
+                   key=lambda p: p.name)
+    for p in files:
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def provenance() -> dict[str, Any]:
+    """The code a result came from: the package version, JAX's, and where the package is a git
+    checkout its commit and whether tracked files were modified (None where git cannot say);
+    parts of one experiment (:mod:`.combine`) should come from the same code."""
+    import subprocess
+    from importlib import metadata
+
+    import jax
+
+    try:
+        version = metadata.version("cst_bayes")
+    except metadata.PackageNotFoundError:
+        version = None
+    here = Path(__file__).resolve().parent
+    commit = modified = None
+    try:
+        git = ["git", "-C", str(here)]
+        commit = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
+                                check=True, timeout=10).stdout.strip()
+        status = subprocess.run([*git, "status", "--porcelain", "--untracked-files=no"],
+                                capture_output=True, text=True, check=True, timeout=10).stdout
+        modified = bool(status.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return {"cst_bayes": version, "jax": jax.__version__, "commit": commit,
+            "modified": modified}
+
+
+def _span(first: int, n: int) -> str:
+    return f"{first}-{first + n - 1}"
+
+
+def _write(out: Path, summary: dict[str, Any], ids: dict[str, np.ndarray],
+           returns: dict[str, np.ndarray], steps: dict[str, np.ndarray],
+           reached: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Add the curves to ``summary`` (mean, band, values at :data:`REPORT_EPISODES`, steps,
+    share in the hole; each agent's arrays are ``(runs, episodes)`` with run numbers
+    ``ids[agent]``) and write ``summary.json``, ``curves.csv`` and ``figure11.png`` into
+    ``out``, each file atomically (the summary last)."""
+    from cst_bayes.output import atomic_write
+
+    agents, episodes = summary["agents"], summary["episodes"]
+    curves = {a: returns[a].mean(axis=0) for a in agents}
+    share = {a: reached[a].mean(axis=0) for a in agents}
+    bands = {a: ci95(returns[a]) for a in agents}
+    summary = {**summary,
+               "curves": {a: [round(float(v), 2) for v in curves[a]] for a in agents},
+               "ci95": {a: [round(float(v), 2) for v in bands[a]] for a in agents},
+               "at": {a: {str(e): round(float(curves[a][e - 1]), 1) for e in REPORT_EPISODES
+                          if e <= episodes} for a in agents},
+               "steps": {a: [round(float(v), 1) for v in steps[a].mean(axis=0)]
+                         for a in agents},
+               "reached": {a: [round(float(v), 3) for v in share[a]] for a in agents}}
+    rows = ["agent,run,episode,return,steps,reached"]
+    for a in agents:
+        R, S, D = returns[a], steps[a], reached[a]
+        for i, r in enumerate(ids[a]):
+            rows += [f"{a},{r},{e + 1},{R[i, e]:.1f},{S[i, e]},{int(D[i, e])}"
+                     for e in range(episodes)]
+    png = _figure(curves, bands, summary["runs"], share)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "curves.csv", "\n".join(rows) + "\n")
+    atomic_write(out / "figure11.png", png)
+    atomic_write(out / "summary.json", json.dumps(summary, indent=1))
+    return summary
 
 
 def _figure(curves: dict[str, np.ndarray], bands: dict[str, np.ndarray], runs: int,
@@ -146,12 +230,12 @@ def _runs_tag(first: int, runs: int) -> str:
     return f"[runs {first}-{first + runs - 1}]"
 
 
-def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress):
-    """:func:`~.learning.learn` of every agent, the first ``ceil(runs / 2)`` runs here and
-    the others in a second (``spawn``) process, each pinned to its own core; the second
-    process's progress is relayed through a queue to ``progress`` (each process's agents are
-    tagged with their runs); returns the merged result (runs concatenated in order; an agent's
-    seconds are the longer of the two processes')."""
+def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress, first: int = 0):
+    """:func:`~.learning.learn` of every agent's runs ``first .. first + runs - 1``, the first
+    ``ceil(runs / 2)`` of them here and the others in a second (``spawn``) process, each
+    pinned to its own core; the second process's progress is relayed through a queue to
+    ``progress`` (each process's agents are tagged with their runs); returns the merged result
+    (runs concatenated in order; an agent's seconds are the longer of the two processes')."""
     import multiprocessing
     import threading
     from concurrent.futures import ProcessPoolExecutor
@@ -161,7 +245,7 @@ def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress):
     cores = sorted(os.sched_getaffinity(0))
     mine, theirs = (cores[0], cores[1]) if len(cores) >= 2 else (None, None)
     n_here = (runs + 1) // 2
-    tag = _runs_tag(0, n_here)
+    tag = _runs_tag(first, n_here)
 
     def progress_here(agent: str, e: int, n: int) -> None:
         if progress is not None:
@@ -178,14 +262,14 @@ def _learn_split(agents, runs, episodes, trees, pinball_map, kw, progress):
 
         reader = threading.Thread(target=relay, daemon=True)
         reader.start()
-        fut = pool.submit(_worker_learn, (agents, runs - n_here, n_here, episodes, trees,
-                                          pinball_map, kw, theirs), queue)
+        fut = pool.submit(_worker_learn, (agents, runs - n_here, first + n_here, episodes,
+                                          trees, pinball_map, kw, theirs), queue)
         before = os.sched_getaffinity(0)
         try:
             if mine is not None:
                 os.sched_setaffinity(0, {mine})
             here = learn(agents, n_here, episodes, trees, pinball_map, progress=progress_here,
-                         **kw)
+                         first_run=first, **kw)
         finally:
             os.sched_setaffinity(0, before)
         there = fut.result()
@@ -207,7 +291,8 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         pretrain: int | None = None,
         progress: Callable[[str, int, int], None] | None = None,
         say: Callable[[str], None] | None = None, jobs: int | None = None,
-        precision: str = "float32") -> dict[str, Any]:
+        precision: str = "float32", only_runs: tuple[int, int] | None = None
+        ) -> dict[str, Any]:
     """Run the learning experiment and write its outputs into ``out``.
 
     With ``jobs=2`` the runs are learned in two processes, one core each: the first half of
@@ -233,13 +318,15 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
             there are two or more runs, else 1).
         precision: the learners' precision, ``"float32"`` or ``"float64"``
             (:data:`~.learning.PRECISION`; the simulator is float64 either way).
+        only_runs: ``(a, b)``: learn only runs ``a..b`` (inclusive) of the ``runs``, a part
+            of the experiment that :func:`combine` joins with the others (the same trees and
+            settings); None: all of them.
     """
     from cst_bayes.domains.pinball.experiment import MAP
     from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
     from cst_bayes.domains.pinball.maps import load_map
     from cst_bayes.domains.pinball.sim import Pinball
     from cst_bayes.errors import ConfigError
-    from cst_bayes.output import atomic_write
 
     bad = [a for a in agents if a not in AGENTS]
     if bad or not agents:
@@ -257,7 +344,14 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         raise ConfigError(f"--jobs must be 1 or 2, got {jobs}")
     if jobs is None:
         jobs = 2 if len(os.sched_getaffinity(0)) >= 2 else 1
-    if runs < 2:
+    first, n_runs = 0, runs
+    if only_runs is not None:
+        a, b = (int(v) for v in only_runs)
+        if not 0 <= a <= b < runs:
+            raise ConfigError(f"--only-runs {a}-{b}: needs 0 <= A <= B < --runs ({runs}); "
+                              f"the runs are numbered 0-{runs - 1}")
+        first, n_runs = a, b - a + 1
+    if n_runs < 2:
         jobs = 1
     tell = say or (lambda msg: None)
     t0 = time.perf_counter()
@@ -273,42 +367,29 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
     skill_trees = load_trees(trees, sim)
     tell(f"{len(skill_trees)} tree(s): {[len(t) for t in skill_trees]} skills")
     kw = {"seed": seed, "cfg": cfg, "pretrain": pretrain, "precision": precision}
+    half = first + (n_runs + 1) // 2
     if jobs == 2:
-        tell(f"learning runs 0-{(runs + 1) // 2 - 1} here and {(runs + 1) // 2}-{runs - 1} "
-             f"in a second process")
-        res = _learn_split(list(agents), runs, episodes, skill_trees, m, kw, progress)
+        tell(f"learning runs {first}-{half - 1} here and {half}-{first + n_runs - 1} in a "
+             f"second process")
+        res = _learn_split(list(agents), n_runs, episodes, skill_trees, m, kw, progress,
+                           first=first)
     else:
-        res = learn(agents, runs, episodes, skill_trees, m, progress=progress, **kw)
-    curves = {a: res["returns"][a].mean(axis=0) for a in agents}
-    reached = {a: res["reached"][a].mean(axis=0) for a in agents}
-    bands = {a: ci95(res["returns"][a]) for a in agents}
-    at = {a: {str(e): round(float(curves[a][e - 1]), 1) for e in REPORT_EPISODES
-              if e <= episodes} for a in agents}
+        tell(f"learning runs {_span(first, n_runs)}")
+        res = learn(agents, n_runs, episodes, skill_trees, m, progress=progress,
+                    first_run=first, **kw)
     summary = {
-        "runs": runs, "episodes": episodes, "agents": list(agents),
-        "curves": {a: [round(float(v), 2) for v in curves[a]] for a in agents},
-        "ci95": {a: [round(float(v), 2) for v in bands[a]] for a in agents},
-        "at": at,
-        "steps": {a: [round(float(v), 1) for v in res["steps"][a].mean(axis=0)] for a in agents},
-        "reached": {a: [round(float(v), 3) for v in reached[a]] for a in agents},
-        "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees]},
+        "runs": n_runs, "episodes": episodes, "agents": list(agents),
+        "run_ids": _span(first, n_runs), "of_runs": runs,
+        "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees],
+                  "digest": trees_digest(trees)},
         "chains": res["chains"],
         "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
                      "pretrain": episodes if pretrain is None else pretrain,
                      "seed": seed, "map": MAP, "precision": precision},
-        "jobs": jobs,
+        "jobs": jobs, "code": provenance(),
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},
                     "total": round(time.perf_counter() - t0, 1)},
     }
-    rows = ["agent,run,episode,return,steps,reached"]
-    for a in agents:
-        R, S, D = res["returns"][a], res["steps"][a], res["reached"][a]
-        for r in range(runs):
-            rows += [f"{a},{r},{e + 1},{R[r, e]:.1f},{S[r, e]},{int(D[r, e])}"
-                     for e in range(episodes)]
-    png = _figure(curves, bands, runs, reached)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write(out / "curves.csv", "\n".join(rows) + "\n")
-    atomic_write(out / "figure11.png", png)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=1))
-    return summary
+    ids = np.arange(first, first + n_runs)
+    return _write(out, summary, {a: ids for a in agents}, res["returns"], res["steps"],
+                  res["reached"])
