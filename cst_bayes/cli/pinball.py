@@ -92,6 +92,9 @@ def _learn(args: argparse.Namespace) -> int:
             vals = ", ".join(f"ep {e}: {v:.0f}" for e, v in summary["at"][a].items())
             print(f"{a}: {vals}")
         print(f"outputs in {args.out} ({summary['seconds']['total']:.0f} s)")
+        if summary["runs"] != summary["of_runs"]:
+            print(f"a part: runs {summary['run_ids']} of {summary['of_runs']}; join the parts "
+                  f"with `cst-bayes pinball combine PART... --out DIR`")
     return 0
 
 
