@@ -319,8 +319,8 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         precision: the learners' precision, ``"float32"`` or ``"float64"``
             (:data:`~.learning.PRECISION`; the simulator is float64 either way).
         only_runs: ``(a, b)``: learn only runs ``a..b`` (inclusive) of the ``runs``, a part
-            of the experiment that :func:`combine` joins with the others (the same trees and
-            settings); None: all of them.
+            of the experiment that :func:`.combine.combine` joins with the others (the same
+            trees and settings); None: all of them.
     """
     from cst_bayes.domains.pinball.experiment import MAP
     from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
