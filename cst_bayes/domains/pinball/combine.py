@@ -142,10 +142,9 @@ def combine(parts: Sequence[str | Path], out: str | Path, partial: bool = False
                 else "the parts do not say how many runs the experiment has (of_runs)")
         raise ConfigError(f"combine: {what}; add their parts, or pass --partial to join "
                           f"only these ({run_span(all_ids)})")
-    frames = [f for _, f in read]
     import pandas as pd
 
-    frame = pd.concat(frames).sort_values(["agent", "run", "episode"], kind="stable")
+    frame = pd.concat([f for _, f in read]).sort_values(["agent", "run", "episode"], kind="stable")
     arrays: dict[str, dict[str, np.ndarray]] = {"return": {}, "steps": {}, "reached": {}}
     for a in agents:
         rows = frame[frame["agent"] == a]

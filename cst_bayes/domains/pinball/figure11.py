@@ -121,10 +121,6 @@ def provenance() -> dict[str, Any]:
             "modified": modified}
 
 
-def _span(first: int, n: int) -> str:
-    return f"{first}-{first + n - 1}"
-
-
 def _write(out: Path, summary: dict[str, Any], ids: dict[str, np.ndarray],
            returns: dict[str, np.ndarray], steps: dict[str, np.ndarray],
            reached: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -322,6 +318,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
             of the experiment that :func:`.combine.combine` joins with the others (the same
             trees and settings); None: all of them.
     """
+    from cst_bayes.domains.pinball.combine import run_span
     from cst_bayes.domains.pinball.experiment import MAP
     from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
     from cst_bayes.domains.pinball.maps import load_map
@@ -374,12 +371,12 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         res = _learn_split(list(agents), n_runs, episodes, skill_trees, m, kw, progress,
                            first=first)
     else:
-        tell(f"learning runs {_span(first, n_runs)}")
+        tell(f"learning runs {run_span(range(first, first + n_runs))}")
         res = learn(agents, n_runs, episodes, skill_trees, m, progress=progress,
                     first_run=first, **kw)
     summary = {
         "runs": n_runs, "episodes": episodes, "agents": list(agents),
-        "run_ids": _span(first, n_runs), "of_runs": runs,
+        "run_ids": run_span(range(first, first + n_runs)), "of_runs": runs,
         "trees": {"folder": str(trees), "skills": [len(t) for t in skill_trees],
                   "digest": trees_digest(trees)},
         "chains": res["chains"],
