@@ -21,23 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from cst_bayes.domains.pinball.figure11 import _write, run_span
+
 __all__ = ["combine", "run_span"]
 
 _SAME = ("episodes", "agents", "settings")
-
-
-def run_span(ids: Sequence[int]) -> str:
-    """Sorted run numbers as ranges: ``[0, 1, 2, 5, 7, 8] -> "0-2,5,7-8"``."""
-    ids = sorted(int(i) for i in ids)
-    spans: list[str] = []
-    i = 0
-    while i < len(ids):
-        j = i
-        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
-            j += 1
-        spans.append(str(ids[i]) if i == j else f"{ids[i]}-{ids[j]}")
-        i = j + 1
-    return ",".join(spans)
 
 
 def _read(part: Path) -> tuple[dict[str, Any], Any]:
@@ -75,7 +63,6 @@ def combine(parts: Sequence[str | Path], out: str | Path, partial: bool = False
             settings, trees or number of runs, a run is in two parts, ``out`` is a part, or
             (without ``partial``) runs are missing. Nothing is written then.
     """
-    from cst_bayes.domains.pinball.figure11 import _write
     from cst_bayes.errors import ConfigError
 
     if not parts:

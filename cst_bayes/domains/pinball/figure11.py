@@ -30,10 +30,24 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "trees_digest", "provenance", "run"]
+__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "trees_digest", "provenance", "run_span", "run"]
 
 REPORT_EPISODES = (1, 5, 10, 20, 50, 150)
 """The episodes the issue asks the curves' values at (those within the run are reported)."""
+
+
+def run_span(ids: Sequence[int]) -> str:
+    """Sorted run numbers as ranges: ``[0, 1, 2, 5, 7, 8] -> "0-2,5,7-8"``."""
+    ids = sorted(int(i) for i in ids)
+    spans: list[str] = []
+    i = 0
+    while i < len(ids):
+        j = i
+        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
+            j += 1
+        spans.append(str(ids[i]) if i == j else f"{ids[i]}-{ids[j]}")
+        i = j + 1
+    return ",".join(spans)
 
 
 def load_trees(folder: str | Path, sim) -> list[list[dict[str, Any]]]:
@@ -318,7 +332,6 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
             of the experiment that :func:`.combine.combine` joins with the others (the same
             trees and settings); None: all of them.
     """
-    from cst_bayes.domains.pinball.combine import run_span
     from cst_bayes.domains.pinball.experiment import MAP
     from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
     from cst_bayes.domains.pinball.maps import load_map
