@@ -5,8 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import jax.numpy as jnp
-
-from abstractions._scaling import ScaledBasis, exponents
+from cst_bayes.abstractions._scaling import ScaledBasis, exponents
 
 
 class Polynomial(ScaledBasis):

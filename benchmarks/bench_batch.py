@@ -3,7 +3,7 @@
 Old and new checkouts side by side in interleaved fresh processes (compile excluded). The
 engine row is one ``online_map_segmentation_batch`` call; the public row is
 ``segment_many(frames, config)``, which the new code splits into one batch per core run in
-threads (:mod:`cst_bayes.cores`) and which builds the chains.
+threads (:mod:`cst_bayes.runtime.cores`) and which builds the chains.
 
     python benchmarks/bench_batch.py --old /work/main [--rounds 2] [--B 256] [--T 1000]
 """

@@ -2,22 +2,22 @@
 
 The public API, re-exported lazily: ``import cst_bayes`` loads nothing heavy and changes no
 global state (JAX's ``jax_enable_x64`` stays as the caller set it; the library scopes float64 to
-its own computations, :mod:`cst_bayes.precision`). A name is imported from its module on first
-use, so ``from cst_bayes import segment`` costs what ``segment`` needs and nothing more.
+its own computations, :mod:`cst_bayes.runtime.precision`). A name is imported from its module on
+first use, so ``from cst_bayes import segment`` costs what ``segment`` needs and nothing more.
 """
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+import importlib as _importlib
+import typing as _typing
 
 _EXPORTS = {
     "cst_bayes.abstraction": ("Abstraction", "AbstractionLibrary", "load_abstraction"),
     "cst_bayes.config": ("CSTConfig", "MergeConfig"),
     "cst_bayes.demonstration": ("Demonstration",),
     "cst_bayes.distributed.api": ("segment_files",),
-    "cst_bayes.errors": ("CSTError", "ConfigError", "DemonstrationError", "PluginError",
-                         "SegmentationError"),
+    "cst_bayes.errors": ("CSTError", "ConfigError", "DemonstrationError", "MissingExtraError",
+                         "PluginError", "SegmentationError"),
     "cst_bayes.inference.data": ("SegmentationData",),
     "cst_bayes.inference.score": ("segmentation_log_map",),
     "cst_bayes.plotting": ("plot_chain", "plot_forest", "plot_posterior"),
@@ -34,7 +34,8 @@ _EXPORTS = {
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError",
-    "Demonstration", "DemonstrationError", "MergeConfig", "PluginError", "Segment",
+    "Demonstration", "DemonstrationError", "MergeConfig", "MissingExtraError", "PluginError",
+    "Segment",
     "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior", "Skill",
     "SkillChain", "SkillForest", "SkillTree", "build_tree", "load_abstraction", "load_model",
     "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
@@ -42,20 +43,29 @@ __all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "Config
     "segment_files"]
 
 
-def __getattr__(name: str) -> Any:
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'cst_bayes' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
+def __getattr__(name: str) -> _typing.Any:
+    if name == "__version__":  # from the installed package's metadata
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("cst-bayes")
+        except PackageNotFoundError:  # a source tree on sys.path, not installed
+            value = "0+unknown"
+    else:
+        module = _WHERE.get(name)
+        if module is None:
+            raise AttributeError(f"module 'cst_bayes' has no attribute {name!r}")
+        value = getattr(_importlib.import_module(module), name)
     globals()[name] = value  # later lookups skip this hook
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    """The public names only (and ``__version__``)."""
+    return sorted([*__all__, "__version__"])
 
 
-if TYPE_CHECKING:  # for type checkers and IDEs only; nothing is imported at run time
+if _typing.TYPE_CHECKING:  # for type checkers and IDEs only; nothing is imported at run time
     from cst_bayes.abstraction import Abstraction, AbstractionLibrary, load_abstraction
     from cst_bayes.config import CSTConfig, MergeConfig
     from cst_bayes.demonstration import Demonstration
@@ -64,6 +74,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs only; nothing is imported at run
         ConfigError,
         CSTError,
         DemonstrationError,
+        MissingExtraError,
         PluginError,
         SegmentationError,
     )

@@ -17,7 +17,7 @@ import numpy as np
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.inference.data import SegmentationData
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 if TYPE_CHECKING:
     from cst_bayes.demonstration import Demonstration

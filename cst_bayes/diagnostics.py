@@ -40,7 +40,7 @@ from cst_bayes.inference.evidence import stacked_log_evidence, stacked_segment_s
 from cst_bayes.inference.posterior import posterior_arrays
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["pruning_gap", "segmentation_mass"]
 

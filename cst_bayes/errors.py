@@ -5,7 +5,8 @@ Every message names the offending field (column, key, plugin name) and, where th
 
 from __future__ import annotations
 
-__all__ = ["CSTError", "ConfigError", "DemonstrationError", "PluginError", "SegmentationError"]
+__all__ = ["CSTError", "ConfigError", "DemonstrationError", "MissingExtraError", "PluginError",
+           "SegmentationError", "one_line", "require_extra"]
 
 
 class CSTError(ValueError):
@@ -28,3 +29,46 @@ class SegmentationError(CSTError):
     """A segmentation given as input is malformed: segments that do not tile the steps, a
     batched detector result where one was expected, a skill-forest document that does not
     parse."""
+
+
+class MissingExtraError(CSTError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message names the
+    ``pip install "cst-bayes[EXTRA]"`` that adds it."""
+
+
+def require_extra(module: str, extra: str, feature: str):
+    """Import ``module``, or raise :class:`MissingExtraError` naming the extra that provides it.
+
+    Args:
+        module: the importable name (``"pybullet"``).
+        extra: the ``cst-bayes`` extra that installs it (``"sim"``).
+        feature: what needs it, for the message (``"the Red Room simulator"``).
+
+    Returns:
+        The imported module.
+
+    >>> require_extra("no_such_module_xyz", "sim", "the simulator")
+    Traceback (most recent call last):
+    ...
+    cst_bayes.errors.MissingExtraError: the simulator needs no_such_module_xyz, which is not \
+installed: pip install "cst-bayes[sim]"
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name is not None and exc.name.split(".")[0] != module.split(".")[0]:
+            raise  # the module is there but one of its own imports is broken
+        raise MissingExtraError(f"{feature} needs {module}, which is not installed: "
+                                f'pip install "cst-bayes[{extra}]"') from exc
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (an OSError as ``filename: strerror``)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename is not None else ""
+        text = f"{where}: {exc.strerror}" if where else exc.strerror
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())

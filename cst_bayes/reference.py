@@ -41,18 +41,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cst_bayes.errors import ConfigError, require_extra
+
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)
-    import arviz as az
+    az = require_extra("arviz", "reference", "cst_bayes.reference")
+numpyro = require_extra("numpyro", "reference", "cst_bayes.reference")
 
-import numpyro
-import numpyro.distributions as dist
-from numpyro.infer import MCMC, NUTS, DiscreteHMCGibbs
-from numpyro.infer.reparam import LocScaleReparam
+import numpyro.distributions as dist  # noqa: E402 - after the extra's check
+from numpyro.infer import MCMC, NUTS, DiscreteHMCGibbs  # noqa: E402
+from numpyro.infer.reparam import LocScaleReparam  # noqa: E402
 
-from cst_bayes.errors import ConfigError
-from cst_bayes.inference.data import SegmentationData
-from cst_bayes.precision import float64
+from cst_bayes.inference.data import SegmentationData  # noqa: E402
+from cst_bayes.runtime.precision import float64  # noqa: E402
 
 __all__ = ["segmentation_model", "sample_posterior", "simulate_prior", "segment_model",
            "sample_segment_parameters", "draws"]

@@ -15,7 +15,7 @@ import numpy as np
 
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["SegmentModel", "load_model", "number_option"]
 

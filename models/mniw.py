@@ -45,7 +45,7 @@ import jax.scipy.special as jsp
 import numpy as np
 
 from cst_bayes.errors import ConfigError, DemonstrationError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 from cst_bayes.segment_model import SegmentModel, number_option
 
 __all__ = ["MNIW", "MNIWStats", "MNIWPosterior"]

@@ -17,9 +17,9 @@ jax.config.update("jax_compilation_cache_dir", os.path.abspath(_cache))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 warnings.filterwarnings("ignore", category=FutureWarning, module="arviz")
 
-# one BLAS thread per test worker, as the command line has (cst_bayes.blas_threads): the suite
-# runs two workers on two cores, and small factorisations lose to thread hand-offs
-from cst_bayes import blas_threads  # noqa: E402
+# one BLAS thread per test worker, as the command line has (cst_bayes.runtime.blas_threads): the
+# suite runs two workers on two cores, and small factorisations lose to thread hand-offs
+from cst_bayes.runtime import blas_threads  # noqa: E402
 
 blas_threads.limit(1)
 

@@ -6,10 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+from cst_bayes.abstractions.constant import Constant
+from cst_bayes.abstractions.fourier import Fourier
+from cst_bayes.abstractions.polynomial import Polynomial
 
-from abstractions.constant import Constant
-from abstractions.fourier import Fourier
-from abstractions.polynomial import Polynomial
 from cst_bayes import AbstractionLibrary, ConfigError, Demonstration, DemonstrationError
 
 

@@ -10,9 +10,8 @@ order Fourier features the skill-tree merge uses.
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-from abstractions.fourier import Fourier
-from models.bayes_linear import BayesLinear
+from cst_bayes.abstractions.fourier import Fourier
+from cst_bayes.models.bayes_linear import BayesLinear
 
 
 def _stats(model, phi, y):

@@ -1,4 +1,4 @@
-"""One BLAS thread for the command line (:mod:`cst_bayes.blas_threads`)."""
+"""One BLAS thread for the command line (:mod:`cst_bayes.runtime.blas_threads`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from cst_bayes import blas_threads
+from cst_bayes.runtime import blas_threads
 
 
 def _blas_threads() -> set[int]:

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from cst_bayes import compile_cache
+from cst_bayes.runtime import compile_cache
 
 ROOT = Path(__file__).resolve().parents[1]
 
 SEGMENT = """
 import jax, sys
-from cst_bayes import compile_cache
+from cst_bayes.runtime import compile_cache
 from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
 cfg = piecewise_linear_config()
 import cst_bayes.segmentation.pipeline as P

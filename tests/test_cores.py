@@ -1,4 +1,4 @@
-"""Threads over the cores (:mod:`cst_bayes.cores`): results never depend on their number."""
+"""Threads over the cores (:mod:`cst_bayes.runtime.cores`): results never depend on their number."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cst_bayes import cores
 from cst_bayes.domains import synthetic
 from cst_bayes.errors import ConfigError
+from cst_bayes.runtime import cores
 from cst_bayes.segmentation import segment_many
 from cst_bayes.trees import build_tree
 

@@ -8,6 +8,7 @@ from functools import cache
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cst_bayes.models.bayes_linear import BayesLinear
 from scipy.stats import multivariate_t
 
 from cst_bayes.inference import exact
@@ -15,7 +16,6 @@ from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
 from cst_bayes.returns import truncated_returns
-from models.bayes_linear import BayesLinear
 
 
 def _data(T, Q=2, m=2, seed=0, allowed=None, forced=None, log_bias=None, valid=None):

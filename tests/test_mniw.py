@@ -12,13 +12,13 @@
 import numpy as np
 import pandas as pd
 import pytest
+from cst_bayes.models.bayes_linear import BayesLinear
+from cst_bayes.models.mniw import MNIW
 from scipy.stats import multivariate_t
 
 from cst_bayes import ConfigError, CSTConfig, DemonstrationError, MergeConfig, SkillChain, segment
 from cst_bayes.domains import synthetic
 from cst_bayes.returns import truncated_returns
-from models.bayes_linear import BayesLinear
-from models.mniw import MNIW
 
 
 def _sequential_t(phi, Y, delta, nu, psi):

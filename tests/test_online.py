@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from _oracles import raw_segment_evidence
+from cst_bayes.models.bayes_linear import BayesLinear
 
 from cst_bayes import CSTConfig, SegmentationData
 from cst_bayes.domains import synthetic
@@ -30,7 +31,6 @@ from cst_bayes.inference.exact import exact_map_segmentation as exact_viterbi
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
 from cst_bayes.segmentation.pipeline import online_params
-from models.bayes_linear import BayesLinear
 
 TOL = 1e-9
 
@@ -298,7 +298,7 @@ def test_segment_many_sharded_over_four_devices():
         from cst_bayes.inference import online
         from cst_bayes.inference.data import stack_padded
         from cst_bayes.inference.result import decode, unstack
-        from models.bayes_linear import BayesLinear
+        from cst_bayes.models.bayes_linear import BayesLinear
         model = BayesLinear(delta=0.1, u=1.0, v=2.0, gamma=0.0)
         params = online.OnlineParams(p=1 / 40, max_particles=20, resample_to=10)
         datas = [switching_data(T, 2, 2, seed=T)[0] for T in (60, 80, 70, 50, 90)]

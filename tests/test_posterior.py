@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _oracles import binomial_band, raw_segment_evidence
+from cst_bayes.models.bayes_linear import BayesLinear
 from scipy import stats
 from scipy.special import logsumexp
 
@@ -29,7 +30,6 @@ from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
 from cst_bayes.plotting import plot_posterior
 from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
-from models.bayes_linear import BayesLinear
 
 FIXTURE = Path(__file__).parent / "fixtures" / "hildensia_changepoint.npz"
 

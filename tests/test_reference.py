@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cst_bayes.models.bayes_linear import BayesLinear
 from scipy import stats
 from scipy.special import logsumexp
 
@@ -23,7 +24,6 @@ from cst_bayes.inference import posterior as P
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import evidence_matrix
 from cst_bayes.returns import truncated_returns
-from models.bayes_linear import BayesLinear
 
 
 def _features(T: int, seed: int) -> np.ndarray:

@@ -8,10 +8,12 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cst_bayes.abstractions.constant import Constant
+from cst_bayes.abstractions.fourier import Fourier
+from cst_bayes.abstractions.polynomial import Polynomial
+from cst_bayes.models.bayes_linear import BayesLinear
+from cst_bayes.models.mniw import MNIW
 
-from abstractions.constant import Constant
-from abstractions.fourier import Fourier
-from abstractions.polynomial import Polynomial
 from cst_bayes.cli import main
 from cst_bayes.testing import (
     CheckSkipped,
@@ -23,8 +25,6 @@ from cst_bayes.testing import (
 )
 from cst_bayes.testing import abstraction_properties as ap
 from cst_bayes.testing import model_properties as mp
-from models.bayes_linear import BayesLinear
-from models.mniw import MNIW
 
 HERE = Path(__file__).parent
 

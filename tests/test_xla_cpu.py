@@ -1,5 +1,5 @@
-"""XLA's CPU scheduler setting (:mod:`cst_bayes.xla_cpu`): set before the first backend only,
-left to the caller when asked, and without any effect on results.
+"""XLA's CPU scheduler setting (:mod:`cst_bayes.runtime.xla_cpu`): set before the first backend
+only, left to the caller when asked, and without any effect on results.
 
 Each check runs in a fresh process: XLA reads ``XLA_FLAGS`` once, when the first backend is
 created, so the pytest process itself (whose conftest already made one) cannot show it.
@@ -13,14 +13,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cst_bayes import xla_cpu
+from cst_bayes.runtime import xla_cpu
 
 ROOT = Path(__file__).resolve().parents[1]
 
 SEGMENT = """
 import json, os, sys
 {before}
-from cst_bayes import xla_cpu
+from cst_bayes.runtime import xla_cpu
 from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config
 import cst_bayes.segmentation.pipeline as P
 cfg = piecewise_linear_config()

@@ -7,7 +7,8 @@ Usage::
     cst-bayes red-room [--seed S] [--demos N] [--out DIR] ...
     cst-bayes [--cache-dir DIR | --no-cache] COMMAND ...
 
-Compiled code is kept in JAX's persistent compilation cache (:mod:`cst_bayes.compile_cache`):
+Compiled code is kept in JAX's persistent compilation cache
+(:mod:`cst_bayes.runtime.compile_cache`):
 ``--cache-dir`` moves it, ``--no-cache`` turns it off (or ``CST_BAYES_CACHE_DIR=DIR|off``).
 
 Every subcommand is an entry of the ``cst_bayes.commands`` entry-point group: a
@@ -100,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
-    from cst_bayes import compile_cache
+    from cst_bayes.runtime import compile_cache
 
     compile_cache.configure(False if args.no_cache else args.cache_dir)
     return run_guarded(args.func, args)

@@ -14,7 +14,7 @@ import os
 import sys
 from collections.abc import Callable
 
-from cst_bayes.errors import CSTError
+from cst_bayes.errors import CSTError, one_line
 
 __all__ = ["EXIT_BAD_INPUT", "PROG", "ArgumentParser", "add_detector_options", "one_line",
            "run_guarded"]
@@ -46,27 +46,17 @@ def add_detector_options(parser: argparse.ArgumentParser) -> None:
                         help="no progress bar and no summary on success")
 
 
-def one_line(exc: BaseException) -> str:
-    """The message of ``exc`` on one line (an OSError as ``filename: strerror``)."""
-    if isinstance(exc, OSError) and exc.strerror:
-        where = exc.filename if exc.filename is not None else ""
-        text = f"{where}: {exc.strerror}" if where else exc.strerror
-    else:
-        text = str(exc) or type(exc).__name__
-    return " ".join(text.split())
-
-
 def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse.Namespace,
                 prog: str = PROG) -> int:
     """Run a subcommand handler; bad input becomes one line on stderr and status 2.
 
     Catches :class:`~cst_bayes.errors.CSTError` (bad config, demonstration, plugin) and
     :class:`OSError` (missing or unwritable file). Anything else is a bug and propagates.
-    First sets XLA's CPU scheduler for tiny ops (:func:`cst_bayes.xla_cpu.ensure`) and one
-    BLAS thread (:func:`cst_bayes.blas_threads.limit`; a bad ``CST_BAYES_BLAS_THREADS`` is
+    First sets XLA's CPU scheduler for tiny ops (:func:`cst_bayes.runtime.xla_cpu.ensure`) and one
+    BLAS thread (:func:`cst_bayes.runtime.blas_threads.limit`; a bad ``CST_BAYES_BLAS_THREADS`` is
     reported like bad input).
     """
-    from cst_bayes import blas_threads, xla_cpu
+    from cst_bayes.runtime import blas_threads, xla_cpu
 
     xla_cpu.ensure()
     try:

@@ -20,7 +20,6 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from cst_bayes.cli.guard import one_line
 from cst_bayes.distributed.batches import plan_batches
 from cst_bayes.distributed.inputs import expand_inputs, num_rows
 from cst_bayes.distributed.manifest import (
@@ -30,7 +29,7 @@ from cst_bayes.distributed.manifest import (
 )
 from cst_bayes.distributed.seeds import SEED_RULE, demo_seed
 from cst_bayes.distributed.task import SEGMENT_COLUMNS, failed_record, segment_batch
-from cst_bayes.errors import ConfigError
+from cst_bayes.errors import ConfigError, one_line
 from cst_bayes.output import atomic_write
 
 __all__ = ["SEGMENTS", "local_client", "segment_files"]

@@ -18,10 +18,9 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-from cst_bayes.cli.guard import one_line
 from cst_bayes.distributed.inputs import read_demo
 from cst_bayes.distributed.seeds import demo_seed
-from cst_bayes.errors import CSTError
+from cst_bayes.errors import CSTError, one_line
 
 __all__ = ["SEGMENT_COLUMNS", "chain_record", "failed_record", "segment_batch"]
 

@@ -22,7 +22,7 @@ import numpy as np
 from jax.scipy.special import logsumexp
 
 from cst_bayes.errors import ConfigError, PluginError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["Bias", "GaussianMixtureBias"]
 

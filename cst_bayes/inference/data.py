@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.errors import DemonstrationError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["SegmentationData", "stack_padded", "with_log_bias", "as_key"]
 

@@ -24,7 +24,7 @@ import numpy as np
 from cst_bayes.inference.buckets import bucket_count, bucket_length
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.pytree import broadcast, select
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["scan_evidence", "evidence_matrix", "segment_evidence_from", "segment_stats",
            "stacked_segment_stats", "stacked_log_evidence"]

@@ -34,7 +34,7 @@ from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import scan_evidence
 from cst_bayes.inference.result import MapSegmentation, backtrack
 from cst_bayes.inference.score import log_g, log_survival, next_changepoint_bias
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["viterbi_step", "viterbi_tables", "exact_map_segmentation", "BUCKET_MAX_STEPS"]
 

@@ -73,7 +73,7 @@ from cst_bayes.inference.pytree import broadcast, select
 from cst_bayes.inference.resampling import load_resampler
 from cst_bayes.inference.result import MapSegmentation, backtrack
 from cst_bayes.inference.score import log_survival
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = [
     "OnlineParams", "Particles", "MapFilterState", "OnlineState", "init", "step", "finalize",

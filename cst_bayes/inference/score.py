@@ -28,7 +28,7 @@ import numpy as np
 
 from cst_bayes.errors import SegmentationError
 from cst_bayes.inference.data import SegmentationData
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["log_g", "log_survival", "next_changepoint_bias", "segmentation_log_map"]
 

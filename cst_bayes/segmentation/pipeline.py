@@ -29,7 +29,6 @@ import pandas as pd
 
 from cst_bayes.abstraction import AbstractionLibrary
 from cst_bayes.config import CSTConfig
-from cst_bayes.cores import available, split, thread_map
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference import online
@@ -37,7 +36,8 @@ from cst_bayes.inference.data import SegmentationData, as_key, stack_padded, wit
 from cst_bayes.inference.evidence import segment_stats
 from cst_bayes.inference.exact import exact_map_segmentation
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
-from cst_bayes.precision import float64
+from cst_bayes.runtime.cores import available, split, thread_map
+from cst_bayes.runtime.precision import float64
 from cst_bayes.segmentation.chain import Segment, SkillChain
 
 __all__ = ["METHODS", "segment", "segment_many", "run_detector", "chain_from_result",
@@ -243,7 +243,7 @@ def segment_many(
     given: then demonstration ``i``'s chain equals ``segment(demos[i], config, seed=keys[i])``
     whatever else is in the batch (:mod:`cst_bayes.distributed` relies on it). The exact method
     runs them one by one. Both run in up to ``threads`` threads, one batch each (default
-    :func:`cst_bayes.cores.available`; the results do not depend on it).
+    :func:`cst_bayes.runtime.cores.available`; the results do not depend on it).
     """
     _check_method(method)
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
@@ -270,7 +270,7 @@ def segment_many(
                 keys[group[0]:group[-1] + 1])
             return unstack(batch)
 
-        # one batch per core, in threads (cst_bayes.cores): each demonstration's result is
+        # one batch per core, in threads (cst_bayes.runtime.cores): each demonstration's result is
         # the same whatever else is in its batch
         workers = available() if threads is None else int(threads)
         groups = split(list(range(len(datas))), workers)

@@ -42,7 +42,7 @@ from cst_bayes.inference import posterior as _post
 from cst_bayes.inference.data import SegmentationData, as_key
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 from cst_bayes.segmentation.chain import SkillChain
 
 __all__ = ["SegmentationPosterior", "online_filter", "check_inputs"]

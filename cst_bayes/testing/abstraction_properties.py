@@ -18,7 +18,7 @@ import pandas as pd
 import tomli_w
 
 from cst_bayes.errors import ConfigError, DemonstrationError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 from cst_bayes.testing._check import Check, CheckSkipped, assert_close, fail
 
 __all__ = ["abstraction_checks", "T"]

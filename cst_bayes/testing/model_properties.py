@@ -40,7 +40,7 @@ import numpy as np
 import tomli_w
 
 from cst_bayes.errors import ConfigError, CSTError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 from cst_bayes.testing._check import Check, CheckSkipped, assert_close, fail
 
 __all__ = ["model_checks", "M", "N", "PAD"]

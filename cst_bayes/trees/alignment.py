@@ -21,7 +21,7 @@ from jax.scipy.special import logsumexp
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import DemonstrationError
 from cst_bayes.inference.bias import GaussianMixtureBias
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 from cst_bayes.trees.forest import SkillForest
 from cst_bayes.trees.states import ScaledStates
 

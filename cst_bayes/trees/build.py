@@ -64,11 +64,11 @@ from collections.abc import Callable, Iterable, Sequence
 import pandas as pd
 
 from cst_bayes.config import CSTConfig, MergeConfig
-from cst_bayes.cores import thread_map
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference.evidence import segment_stats
-from cst_bayes.precision import float64
+from cst_bayes.runtime.cores import thread_map
+from cst_bayes.runtime.precision import float64
 from cst_bayes.segmentation.chain import Segment, SkillChain
 from cst_bayes.segmentation.pipeline import segment
 from cst_bayes.trees.alignment import alignment_log_bias
@@ -199,8 +199,8 @@ def build_tree(
     """Segment demonstrations and merge them, one after another, into a forest of skill trees.
 
     Without the alignment bias the demonstrations are segmented first, side by side in
-    threads (:func:`cst_bayes.cores.thread_map`; the chains do not depend on it), then merged
-    in order; with it, each segmentation needs the forest so far and they run in turn.
+    threads (:func:`cst_bayes.runtime.cores.thread_map`; the chains do not depend on it), then
+    merged in order; with it, each segmentation needs the forest so far and they run in turn.
 
     Args:
         demos: the demonstrations (DataFrames are read with the config's columns, named
@@ -240,7 +240,7 @@ def build_tree(
                        log_bias=log_bias, library=library, model=model)
 
     # without the alignment bias the segmentations are independent of the forest: one per
-    # core, in threads (cst_bayes.cores), then merged in order as before
+    # core, in threads (cst_bayes.runtime.cores), then merged in order as before
     chains = None if align else thread_map(segmented, demos)
     for i, demo in enumerate(demos):
         if chains is not None:

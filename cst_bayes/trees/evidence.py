@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.errors import PluginError, SegmentationError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["block_diagonal_stats", "log_evidence_blocks"]
 

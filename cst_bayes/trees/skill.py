@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cst_bayes.errors import CSTError
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 if TYPE_CHECKING:  # scikit-learn costs ~1 s to import: only when a skill is fitted
     from sklearn.linear_model import LogisticRegression, Ridge

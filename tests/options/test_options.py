@@ -34,7 +34,7 @@ from cst_bayes.options import (
     replay,
 )
 from cst_bayes.options.fourier import coefficients, features, rate_scale
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 N, H, G = 8, 4, 100.0
 

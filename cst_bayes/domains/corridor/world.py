@@ -38,9 +38,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from cst_bayes.domains.red_room.client import Client
+from cst_bayes.domains.red_room.client import pybullet as p
 from cst_bayes.domains.red_room.room import ROOM_GROUP
 
 __all__ = [

@@ -38,7 +38,7 @@ cannot happen with the shipped maps' walls).
 
 Everything is a pure function of ``(MapArrays, state, action, noise)``; :class:`Pinball` jits and
 vmaps them for a map. Run under float64 for the oracle's numbers (the wrapper methods are
-:func:`~cst_bayes.precision.float64`).
+:func:`~cst_bayes.runtime.precision.float64`).
 
 >>> sim = Pinball.from_name("hard_two_starts")
 >>> s = sim.reset(0)
@@ -56,7 +56,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.domains.pinball.maps import MapArrays, PinballMap, load_map
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["StepOut", "ACTIONS", "ACTION_NAMES", "THRUST_REWARD", "NOOP_REWARD", "GOAL_REWARD",
            "step", "rollout", "Pinball"]

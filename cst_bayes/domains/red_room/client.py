@@ -5,7 +5,9 @@ from __future__ import annotations
 import functools
 from typing import Any
 
-import pybullet as p
+from cst_bayes.errors import require_extra
+
+pybullet = p = require_extra("pybullet", "sim", "the uBot simulator (pybullet)")
 
 __all__ = ["Client"]
 

@@ -23,7 +23,7 @@ from cst_bayes.inference.posterior.forward_backward import safe_exp
 from cst_bayes.inference.pytree import broadcast, select
 from cst_bayes.inference.resampling import sor_threshold, stratified_optimal
 from cst_bayes.inference.score import log_survival
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["ChangepointFilterState", "FilterOutput", "filter_init", "filter_step", "filter_scan"]
 

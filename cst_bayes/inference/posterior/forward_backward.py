@@ -67,7 +67,7 @@ from cst_bayes.inference.evidence import scan_evidence, segment_evidence_from
 from cst_bayes.inference.exact import viterbi_step
 from cst_bayes.inference.result import MapSegmentation, backtrack
 from cst_bayes.inference.score import log_g, log_survival, next_changepoint_bias
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = [
     "ForwardPass", "BackwardPass", "PosteriorArrays", "forward", "backward", "posterior_arrays",

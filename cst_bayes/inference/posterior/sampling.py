@@ -17,7 +17,7 @@ import numpy as np
 
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.posterior.forward_backward import evidence_rows, transition_log_probs
-from cst_bayes.precision import float64
+from cst_bayes.runtime.precision import float64
 
 __all__ = ["SegmentationSamples", "sample_segmentations"]
 

@@ -12,7 +12,8 @@ the interleaving of independent small ops changes. Results are bit-identical: th
 changes the order ops are run in, not what they compute.
 
 XLA reads ``XLA_FLAGS`` once, when JAX creates its first backend. So :func:`ensure`, called at
-the library's first computation (by :func:`cst_bayes.precision.float64`, with the compilation
+the library's first computation (by :func:`cst_bayes.runtime.precision.float64`, with the
+compilation
 cache) and by the CLI before anything else, appends the flag to ``XLA_FLAGS`` only while no
 backend exists yet; after that it can only report that it came too late (:func:`status`).
 

@@ -14,7 +14,7 @@ the libraries not loaded yet (free when called first thing, as the command line 
 SciPy's OpenBLAS early would cost 0.2 s), ``threadpoolctl`` (which scikit-learn already
 depends on) for those already loaded. The ``cst-bayes`` commands call it before they start
 (:func:`cst_bayes.cli.guard.run_guarded`); the library itself never changes a caller's
-thread pools: a notebook that wants the same can call ``cst_bayes.blas_threads.limit()``.
+thread pools: a notebook that wants the same can call ``cst_bayes.runtime.blas_threads.limit()``.
 
 The environment variable ``CST_BAYES_BLAS_THREADS`` chooses: a number of threads (default
 1), or ``off`` to leave the pools as they are (``OPENBLAS_NUM_THREADS`` and friends then

@@ -4,8 +4,8 @@ A fresh ``cst-bayes`` process spends most of its seconds compiling (the online d
 alone takes about 1.5 s to compile, the segment statistics 0.5 s, and dozens of small ops a few
 hundredths each), while the work itself takes hundredths of a second. JAX can keep compiled
 executables on disk (``jax_compilation_cache_dir``); this module turns that on the first time
-the library computes anything (:func:`ensure`, called by :func:`cst_bayes.precision.float64`),
-never at import.
+the library computes anything (:func:`ensure`, called by
+:func:`cst_bayes.runtime.precision.float64`), never at import.
 
 Where the cache lives, in order:
 

@@ -11,9 +11,9 @@ precision: they are meant to be traced inside the engine. Wrap such calls in
 ``with jax.enable_x64(True):`` when you make them yourself.
 
 The wrapper is also the library's one entry point into JAX, so it turns on the persistent
-compilation cache on the first call (:func:`cst_bayes.compile_cache.ensure`; a no-op after that,
-and never at import) and sets XLA's CPU scheduler for tiny ops while no JAX backend exists yet
-(:func:`cst_bayes.xla_cpu.ensure`).
+compilation cache on the first call (:func:`cst_bayes.runtime.compile_cache.ensure`; a no-op after
+that, and never at import) and sets XLA's CPU scheduler for tiny ops while no JAX backend exists yet
+(:func:`cst_bayes.runtime.xla_cpu.ensure`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import TypeVar
 
 import jax
 
-from cst_bayes import compile_cache, xla_cpu
+from cst_bayes.runtime import compile_cache, xla_cpu
 
 __all__ = ["float64"]
 
