@@ -43,7 +43,7 @@ import tomli_w
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 
-__all__ = ["CSTConfig", "MergeConfig"]
+__all__ = ["CSTConfig", "MergeConfig", "as_config"]
 _ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
 _MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap",
                       "policy_order", "policy_folds")
@@ -393,3 +393,17 @@ class CSTConfig:
             raise DemonstrationError(f"{name}: expected a Demonstration or a pandas DataFrame, "
                                      f"got {type(frame).__name__}")
         return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)
+
+
+def as_config(config: CSTConfig | str | Path) -> CSTConfig:
+    """A :class:`CSTConfig` as it is, or one read from the path of a TOML file.
+
+    Raises:
+        ConfigError: ``config`` is neither (naming what it is), or the file is bad.
+    """
+    if isinstance(config, CSTConfig):
+        return config
+    if isinstance(config, str | Path):
+        return CSTConfig.from_toml(config)
+    raise ConfigError(f"config: expected a CSTConfig or the path of a TOML file, got "
+                      f"{type(config).__name__}")

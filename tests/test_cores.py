@@ -71,5 +71,5 @@ def test_build_tree_is_the_same_in_one_thread_and_in_two(monkeypatch):
     forests = []
     for threads in ("1", "2"):
         monkeypatch.setenv(cores.ENV, threads)
-        forests.append(build_tree(demos, cfg.build_library(), cfg))
+        forests.append(build_tree(demos, cfg))
     assert forests[0].to_json() == forests[1].to_json()

@@ -87,7 +87,7 @@ def test_build_tree(x64_off):
     config = _config().replace(merge=MergeConfig(
         model_options={"delta": 1e-4, "sigma2_v": 4.0, "beta_v": 100.0}))
     frames = _frames(2)
-    on, off = _both(lambda: build_tree(frames, None, config, method="exact").to_json())
+    on, off = _both(lambda: build_tree(frames, config, method="exact").to_json())
     assert on == off
 
 

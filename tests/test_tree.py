@@ -97,7 +97,7 @@ def explicit_block_log_evidence(model, groups) -> float:
 def test_two_chains_sharing_final_skill_merge_all_the_way_back():
     config = robot_config()
     demos = [robot_demo(config, s)[0] for s in (0, 1)]
-    forest = build_tree(demos, config.build_library(), config, method="exact")
+    forest = build_tree(demos, config, method="exact")
     assert len(forest.trees) == 1
     tree = forest.trees[0]
     assert [n.abstraction for n in tree.skills] == ["lock", "key", "door"]
@@ -384,7 +384,7 @@ def test_merge_errors_name_the_problem(rng):
     with pytest.raises(CSTError, match=r"from_json\(text, model=merge_model\)"):
         merge_chain(untyped, chain, Demonstration(demo.frame, name="d"), library, model)
     with pytest.raises(DemonstrationError, match="names repeat"):
-        build_tree([demo, demo], None, config)
+        build_tree([demo, demo], config)
     with pytest.raises(PluginError, match="unknown overlap test plugin 'boxes'"):
         merge_chain(forest, chain, Demonstration(demo.frame, name="c"), library, model,
                     overlap="boxes")

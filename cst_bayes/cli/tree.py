@@ -76,7 +76,7 @@ def _tree(args: argparse.Namespace) -> int:
             print(f"{name}: {len(chain)} segments ({args.method}): "
                   f"{' '.join(chain.abstractions)}")
 
-    forest = build_tree(demos, library, config, method=args.method, actions=actions,
+    forest = build_tree(demos, config, method=args.method, actions=actions, library=library,
                         progress=report)
 
     outputs: list[tuple[Path, str | bytes]] = [(out, forest.to_json())]

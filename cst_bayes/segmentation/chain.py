@@ -64,6 +64,11 @@ class Segment:
         """Number of steps."""
         return self.end - self.start
 
+    def __repr__(self) -> str:
+        where = f"{self.demo!r}, " if self.demo is not None else ""
+        return (f"Segment({where}[{self.start}:{self.end}], {self.abstraction!r}, "
+                f"log_evidence={self.log_evidence:.4g})")
+
     def to_dict(self, with_stats: bool = True) -> dict[str, Any]:
         out = {"start": self.start, "end": self.end, "abstraction": self.abstraction,
                "n": self.n, "log_evidence": self.log_evidence}
@@ -104,6 +109,19 @@ class SkillChain:
 
     def __len__(self) -> int:
         return len(self.segments)
+
+    def __repr__(self) -> str:
+        """What a table user expects to see: counts, labels and spans, never statistics.
+
+        >>> SkillChain.from_labels([0, 40], ["a", "b"], 100, demo="d")
+        SkillChain('d', 2 segments over 100 steps, given, log_map=nan: a[0:40] b[40:100])
+        """
+        T = self.segments[-1].end if self.segments else 0
+        spans = " ".join(f"{s.abstraction}[{s.start}:{s.end}]" for s in self.segments[:8])
+        more = f" ... (+{len(self) - 8})" if len(self) > 8 else ""
+        name = f"{self.demo!r}, " if self.demo is not None else ""
+        return (f"SkillChain({name}{len(self)} segments over {T} steps, {self.method}, "
+                f"log_map={self.log_map:.6g}: {spans}{more})")
 
     def __iter__(self):
         return iter(self.segments)

@@ -21,6 +21,7 @@ Example: the paper's Figure 5 (a point robot goes through a door, to a key, then
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -28,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from cst_bayes.abstraction import AbstractionLibrary
-from cst_bayes.config import CSTConfig
+from cst_bayes.config import CSTConfig, as_config
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference import online
@@ -180,7 +181,7 @@ def _merge_builders(config: CSTConfig, library: AbstractionLibrary, with_merge: 
 @float64
 def segment(
     demo: Demonstration | pd.DataFrame,
-    config: CSTConfig,
+    config: CSTConfig | str | Path,
     method: str = "online",
     seed: int | jax.Array | None = None,
     with_merge: bool | None = None,
@@ -194,8 +195,9 @@ def segment(
     Args:
         demo: a :class:`~cst_bayes.Demonstration`, or a DataFrame read with the config's
             reward and motor columns.
-        config: supplies the abstractions, the segment model, ``p = 1/k``, ``N``, ``M``, the
-            resampler and the default seed; stored in the chain as a dict.
+        config: a :class:`~cst_bayes.CSTConfig` or the path of a TOML config; supplies the
+            abstractions, the segment model, ``p = 1/k``, ``N``, ``M``, the resampler and the
+            default seed; stored in the chain as a dict.
         method: ``"online"`` (Figure 4, particle filter) or ``"exact"`` (offline Viterbi).
         seed: an int seed or a PRNG key of the online detector (default ``config.seed``).
         with_merge: also give every segment ``merge_stats``, the statistics of the merge basis
@@ -214,6 +216,7 @@ def segment(
         :mod:`cst_bayes.inference.score`.
     """
     _check_method(method)
+    config = as_config(config)
     demo = config.demonstration(demo, "demonstration")
     library = config.build_library() if library is None else library
     model = config.build_model() if model is None else model
@@ -228,7 +231,7 @@ def segment(
 @float64
 def segment_many(
     demos: Sequence[Demonstration | pd.DataFrame],
-    config: CSTConfig,
+    config: CSTConfig | str | Path,
     method: str = "online",
     seed: int | None = None,
     with_merge: bool | None = None,
@@ -246,6 +249,7 @@ def segment_many(
     :func:`cst_bayes.runtime.cores.available`; the results do not depend on it).
     """
     _check_method(method)
+    config = as_config(config)
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
     if not demos:
         raise DemonstrationError("segment_many: no demonstrations given")

@@ -60,10 +60,11 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 
 import pandas as pd
 
-from cst_bayes.config import CSTConfig, MergeConfig
+from cst_bayes.config import CSTConfig, MergeConfig, as_config
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
 from cst_bayes.inference.evidence import segment_stats
@@ -188,13 +189,13 @@ def merge_chain(
 @float64
 def build_tree(
     demos: Iterable[Demonstration | pd.DataFrame],
-    library,
-    config: CSTConfig,
+    config: CSTConfig | str | Path,
     method: str = "online",
     actions: Sequence[str] | None = None,
     align: bool | None = None,
     seed: int | None = None,
     progress: Callable[[str, SkillChain], None] | None = None,
+    library=None,
 ) -> SkillForest:
     """Segment demonstrations and merge them, one after another, into a forest of skill trees.
 
@@ -205,20 +206,21 @@ def build_tree(
     Args:
         demos: the demonstrations (DataFrames are read with the config's columns, named
             ``demo0``, ``demo1``, ...). Names must be unique.
-        library: the segmentation library (``config.build_library()``); the merge library is
-            the same with ``[merge] order``.
-        config: supplies both models, the detector settings and ``[merge]`` (defaults when
-            the config has none).
+        config: a :class:`~cst_bayes.CSTConfig` or the path of a TOML config; supplies both
+            models, the detector settings and ``[merge]`` (defaults when the config has none).
         method: the detector, ``"online"`` (Figure 4) or ``"exact"``.
         actions: action columns for the skills' policies (default: the config's
             ``[columns] actions``; none there: no policies).
         align: use the alignment bias (default: when ``[merge] alignment_variance`` is set).
         seed: the online detector's seed (default ``config.seed``).
         progress: called with ``(demo name, chain)`` after each segmentation.
+        library: the segmentation library, when already built (default
+            ``config.build_library()``); the merge library is the same with ``[merge] order``.
 
     Returns:
         The :class:`SkillForest`, with a :class:`~cst_bayes.trees.skill.Skill` fitted per node.
     """
+    config = as_config(config)
     merge = config.merge_settings
     library = library if library is not None else config.build_library()
     merge_library = library.with_options(order=merge.order)

@@ -52,6 +52,11 @@ class SkillTree:
     def __len__(self) -> int:
         return len(self.nodes)
 
+    def __repr__(self) -> str:
+        root = self.nodes[self.root]
+        return (f"SkillTree(root={self.root} ({root.abstraction}), {len(self)} skills, "
+                f"demos={self.demos})")
+
     def depth(self, node_id: int) -> int:
         d, node = 0, self.nodes[node_id]
         while node.parent is not None:
@@ -114,6 +119,17 @@ class SkillForest:
 
     def __len__(self) -> int:
         return len(self.roots)
+
+    def __repr__(self) -> str:
+        """Counts only: trees, skills, demonstrations, merge decisions.
+
+        >>> SkillForest()
+        SkillForest(0 trees, 0 skills, 0 demonstrations, 0 merge decisions)
+        """
+        demos = {ref.demo for n in self.nodes.values() for ref in n.segments}
+        return (f"SkillForest({len(self)} tree{'s' * (len(self) != 1)}, {len(self.nodes)} "
+                f"skills, {len(demos)} demonstration{'s' * (len(demos) != 1)}, "
+                f"{len(self.decisions)} merge decision{'s' * (len(self.decisions) != 1)})")
 
     def segments_of(self, demo: str) -> list[tuple[int, int, str, int]]:
         """``(start, end, abstraction, node id)`` of demonstration ``demo``'s segments held by

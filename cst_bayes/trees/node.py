@@ -55,6 +55,11 @@ class SkillNode:
     def demos(self) -> list[str]:
         return list(dict.fromkeys(s.demo for s in self.segments))
 
+    def __repr__(self) -> str:
+        spans = " ".join(f"{s.demo}[{s.start}:{s.end}]" for s in self.segments)
+        return (f"SkillNode(id={self.id}, {self.abstraction!r}, parent={self.parent}, "
+                f"children={list(self.children)}, n={self.n}: {spans})")
+
     def to_dict(self, with_stats: bool = True) -> dict[str, Any]:
         out = {"id": self.id, "parent": self.parent, "children": list(self.children),
                "abstraction": self.abstraction, "n": self.n,

@@ -193,6 +193,12 @@ class Skill:
     num_inside: int
     num_outside: int
 
+    def __repr__(self) -> str:
+        name = getattr(self.abstraction, "name", self.abstraction)
+        return (f"Skill(id={self.id}, {name!r}, goal={self.goal!r}, "
+                f"inside={self.num_inside}, outside={self.num_outside}, "
+                f"policy={'ridge over ' + ','.join(self.actions) if self.policy else None})")
+
     @classmethod
     def fit(
         cls,

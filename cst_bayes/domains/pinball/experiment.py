@@ -74,7 +74,7 @@ def pair_forest(frames, config, align: bool, seed: int, names=("a", "b")):
     from cst_bayes.trees import build_tree
 
     demos = [config.demonstration(f, name=n) for f, n in zip(frames, names, strict=True)]
-    return build_tree(demos, config.build_library(), config, align=align, seed=seed)
+    return build_tree(demos, config, align=align, seed=seed)
 
 
 def _figures(out: Path, m, forest, frames, names) -> list[str]:

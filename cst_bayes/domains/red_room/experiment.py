@@ -201,7 +201,7 @@ def run(
         frames = record_demonstrations(n=n_demos, seed=seed, policy=policy)
         demos = [config.demonstration(frame, name=f"demo{k}") for k, frame in enumerate(frames)]
         say("segmenting and merging (online MAP detector, then Eq. 12 vs Eq. 15)")
-        forest = build_tree(demos, library, config, method="online",
+        forest = build_tree(demos, config, method="online", library=library,
                             progress=lambda name, chain: (chains.append(chain),
                                                           say(f"  {name}: {len(chain)} skills")))
         return frames, demos, forest
