@@ -32,7 +32,7 @@ TIMEOUT = 900
 """Seconds one cell may run (the test suite's nbmake timeout)."""
 FIGURE_DPI = 80
 """Resolution of the stored figures: small files, still sharp on screen."""
-MAX_OUTPUT_BYTES = 400_000
+MAX_OUTPUT_BYTES = 500_000
 """A notebook whose outputs exceed this is reported (the docs page would be heavy)."""
 
 

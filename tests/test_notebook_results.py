@@ -48,7 +48,7 @@ def test_the_notebooks_are_all_here():
 def test_notebook_draws_inline_and_asserts_nothing(name):
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     code = [c.source for c in nb.cells if c.cell_type == "code"]
-    assert code[0].startswith("%matplotlib inline"), "the first code cell selects the inline backend"
+    assert code[0].startswith("%matplotlib inline"), "first code cell: the inline backend"
     for source in code:
         assert not re.search(r"matplotlib\.use\(|plt\.show\(\)", source), source
         assert not re.search(r"^\s*assert\b", source, re.MULTILINE), source
