@@ -1,6 +1,16 @@
 """CSTConfig: the TOML schema, its validation, and builders for models and libraries.
 
-Example file::
+A minimal file for a plain signal (the ``reward`` column segmented as it is, ``gamma = 0``; the
+noise prior is then estimated from the data when the file gives none)::
+
+    [cst]
+    gamma = 0.0
+    [[abstraction]]
+    name = "level"
+    columns = []
+    basis = "constant"
+
+A robot demonstration (returns regressed on two state variables, Eq. 12)::
 
     [cst]
     expected_length = 150    # k; geometric segment lengths, p = 1/k
@@ -25,9 +35,14 @@ Example file::
     sigma2_v = 250000.0
     beta_v = 1e-6
 
-Every table rejects unknown keys, naming the key and the valid ones: a typo is never ignored.
-Keys of ``[cst]`` that the engine does not own (``delta``, ``gamma``, the noise prior) go to the
-segment-model plugin named by ``model`` (default ``bayes_linear``), which validates them.
+Every key is declared once, with its type, default and meaning (:data:`ENGINE_KEYS` and the
+plugins' ``options``; :func:`config_keys` lists them all, and the configuration reference is
+generated from it). Every table rejects unknown keys, naming the key and the valid ones: a typo
+is never ignored. Keys of ``[cst]`` that the engine does not own (``delta``, ``gamma``, the
+noise prior) go to the segment-model plugin named by ``model`` (default ``bayes_linear``), which
+validates them. A model never falls back on a domain's priors: what the file leaves out is
+either a documented default of the model, estimated from the data being segmented
+(:meth:`CSTConfig.resolved`), or an error that says what to add.
 """
 
 from __future__ import annotations
@@ -42,11 +57,108 @@ import tomli_w
 
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
+from cst_bayes.schema import REQUIRED, ConfigKey, Option
 
-__all__ = ["CSTConfig", "MergeConfig", "as_config"]
-_ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
-_MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap",
-                      "policy_order", "policy_folds")
+__all__ = ["ENGINE_KEYS", "CSTConfig", "ConfigKey", "MergeConfig", "as_config", "config_keys"]
+
+MAX_PARTICLES = 100_000
+"""The largest ``max_particles`` a config accepts: every slot carries a statistics pytree."""
+MAX_SEED = 2**63 - 1
+"""The largest seed (JAX PRNG seeds are 64-bit integers)."""
+
+
+def _key(table: str, *args: str) -> ConfigKey:
+    return ConfigKey.of(table, Option(*args), "engine")
+
+
+ENGINE_KEYS: tuple[ConfigKey, ...] = (
+    _key("cst", "expected_length", "float", "150",
+         "k, the expected segment length: changepoints are a geometric process with "
+         "probability p = 1/k per step (Section 3).", ">= 1"),
+    _key("cst", "max_particles", "integer", "120",
+         "N, the number of live particles (candidate last changepoints) that triggers "
+         "resampling in the online detector (Figure 4).", f"2 to {MAX_PARTICLES}"),
+    _key("cst", "resample_to", "integer", "60",
+         "M, the number of particles resampling keeps (Fearnhead and Liu 2007).",
+         ">= 1 and < max_particles"),
+    _key("cst", "model", "string", "bayes_linear",
+         "The segment model: an entry of the cst_bayes.models entry-point group. Its options "
+         "are further keys of [cst] (and of [merge], for the merge model).",
+         "an installed model (built in: bayes_linear, mniw)"),
+    _key("cst", "resampler", "string", "stratified_optimal",
+         "How the online detector resamples its particles: an entry of the "
+         "cst_bayes.resamplers group.",
+         "an installed resampler (built in: stratified_optimal, systematic)"),
+    _key("cst", "seed", "integer", "0",
+         "The default seed of the online detector (the command line's --seed replaces it).",
+         f"0 to {MAX_SEED}"),
+    _key("columns", "reward", "string", "reward",
+         "The column of per-step rewards; with gamma = 0 it is the signal that is segmented."),
+    _key("columns", "motor", "string", "none",
+         "The column of motor modes (integers or strings): a segment never spans a change of "
+         "motor mode, and an abstraction with a motor explains only its own mode's steps "
+         "(Section 6.1). None: no motor rule."),
+    _key("columns", "actions", "array of strings", "[]",
+         "The continuous action columns the skills' policies predict (skill trees only)."),
+    _key("abstraction", "name", "string", REQUIRED,
+         "The abstraction's name, as it appears in the output.", "non-empty, unique"),
+    _key("abstraction", "columns", "array of strings", REQUIRED,
+         "The state variables it reads, in order; may be empty for the constant basis.",
+         "columns of the demonstration, no duplicates"),
+    _key("abstraction", "basis", "string", REQUIRED,
+         "The basis: an entry of the cst_bayes.abstractions group. Its options are further "
+         "keys of the same table.",
+         "an installed abstraction (built in: fourier, polynomial, constant)"),
+    _key("abstraction", "motor", "string", "none",
+         "The motor mode this abstraction belongs to; none: it explains steps in any mode."),
+    _key("merge", "order", "integer", "5",
+         "The basis order of the merge statistics (Section 4; the paper uses 5th or 3rd order "
+         "Fourier); it replaces order in every abstraction that has one.", ">= 0"),
+    _key("merge", "alignment_variance", "float", "none (no alignment bias)",
+         "Variance of the isotropic Gaussians of the alignment bias (end of Section 4), in "
+         "the abstraction's scaled state space.", "> 0"),
+    _key("merge", "wait_tolerance", "float", "1e-3",
+         "A segment whose abstraction state moves less than this (largest absolute change of "
+         "any column, in the column's units) is a wait skill (footnote 7). With noisy sensing "
+         "set it above the noise's range.", ">= 0"),
+    _key("merge", "excise_waits", "boolean", "true",
+         "Remove wait skills before merging."),
+    _key("merge", "overlap", "string", "bounding_box",
+         "The boundary test between a skill and its candidate parent: an entry of the "
+         "cst_bayes.overlap_tests group.", "an installed test (built in: bounding_box, none)"),
+    _key("merge", "policy_order", "integer", "5",
+         "Fourier order of the skills' ridge-regression policies.", ">= 0"),
+    _key("merge", "policy_folds", "integer", "10",
+         "Cross-validation folds that choose the policies' ridge penalty.", ">= 2"),
+)
+"""Every key the engine itself reads, table by table; plugins declare the rest."""
+
+_ENGINE_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "cst")
+_COLUMN_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "columns")
+_MERGE_ENGINE_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "merge")
+
+
+def config_keys() -> list[ConfigKey]:
+    """Every key a configuration accepts: the engine's and every installed plugin's.
+
+    A model's options are keys of ``[cst]`` (and of ``[merge]``, for the merge model); an
+    abstraction's are keys of its ``[[abstraction]]`` table. A plugin that declares no
+    ``options`` contributes its option names with an empty description.
+
+    >>> keys = config_keys()
+    >>> [k.owner for k in keys if k.table == "cst" and k.name == "sigma2_v"]
+    ['model bayes_linear']
+    """
+    from cst_bayes.abstraction import load_abstraction
+    from cst_bayes.segment_model import load_model
+
+    out = list(ENGINE_KEYS)
+    for name in plugins.names(plugins.MODELS):
+        out.extend(ConfigKey.of("cst", o, f"model {name}") for o in load_model(name).documented())
+    for name in plugins.names(plugins.ABSTRACTIONS):
+        out.extend(ConfigKey.of("abstraction", o, f"abstraction {name}")
+                   for o in load_abstraction(name).documented())
+    return out
 
 
 def _int(table: str, key: str, value: Any, lo: int, hi: int | None = None) -> int:
@@ -63,12 +175,6 @@ def _table(name: str, value: Any) -> dict[str, Any]:
         raise ConfigError(f"[{name}] must be a table of key = value pairs, got "
                           f"{type(value).__name__} {value!r}")
     return dict(value)
-
-
-MAX_PARTICLES = 100_000
-"""The largest ``max_particles`` a config accepts: every slot carries a statistics pytree."""
-MAX_SEED = 2**63 - 1
-"""The largest seed (JAX PRNG seeds are 64-bit integers)."""
 
 
 def _registered(table: str, key: str, value: Any, group: str) -> str:
@@ -270,11 +376,9 @@ class CSTConfig:
         if cst:
             kw["model_options"] = cst
         cols = _table("columns", data.get("columns", {}))
-        bad = sorted(set(cols) - {"reward", "motor", "actions"})
+        bad = sorted(set(cols) - set(_COLUMN_KEYS))
         if bad:
-            raise ConfigError(
-                f"[columns] unknown key(s) {bad}; valid: ['actions', 'motor', 'reward']"
-            )
+            raise ConfigError(f"[columns] unknown key(s) {bad}; valid: {sorted(_COLUMN_KEYS)}")
         for key in ("reward", "motor"):
             if key in cols and not isinstance(cols[key], str):
                 raise ConfigError(f"[columns] {key} must be a column name, got {cols[key]!r}")

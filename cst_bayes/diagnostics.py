@@ -13,7 +13,7 @@ find it, with 20 it does.
 
 >>> import jax.numpy as jnp, numpy as np
 >>> from cst_bayes.inference.data import SegmentationData
->>> from models.bayes_linear import BayesLinear
+>>> from cst_bayes.models.bayes_linear import BayesLinear
 >>> T = 60
 >>> y = np.where(np.arange(T) < 30, 0.0, 5.0) + np.random.default_rng(0).normal(0, 0.3, T)
 >>> data = SegmentationData(jnp.ones((T, 1, 1)), jnp.asarray(y), jnp.ones((T, 1), bool),

@@ -7,7 +7,8 @@ a detector never re-reads the data of a segment.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,7 @@ import numpy as np
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.runtime.precision import float64
+from cst_bayes.schema import Option
 
 __all__ = ["SegmentModel", "load_model", "number_option"]
 
@@ -36,7 +38,12 @@ class SegmentModel:
     * ``log_evidence_separate(a, b, n_a, n_b) -> ()``: log probability of the data of two
       segments (``n_a`` and ``n_b`` steps) when each has its own weights (Eq. 15), over the same
       data as ``log_evidence(merge(a, b), n_a + n_b)`` so the two are comparable.
-    * ``from_config(table)`` (classmethod) if it takes hyperparameters: validate every key.
+    * ``from_config(table)`` (classmethod) if it takes hyperparameters: validate every key;
+      and ``options``, a tuple of :class:`~cst_bayes.schema.Option` declaring each key's type,
+      default and meaning (the configuration reference is generated from it).
+    * optionally ``complete_options(table, targets)`` (classmethod): the table with every
+      default written out, and options the model can estimate from the data filled in; the
+      engine records the result in every output, so that no setting used goes unrecorded.
 
     Models must be invariant to zero-padded feature columns (a library pads every abstraction
     to its largest ``m``): the evidence of ``[phi, 0]`` must equal that of ``phi``.
@@ -114,6 +121,35 @@ class SegmentModel:
         self, a: Any, b: Any, n_a: jnp.ndarray, n_b: jnp.ndarray
     ) -> jnp.ndarray:
         raise NotImplementedError
+
+    options: ClassVar[tuple[Option, ...]] = ()
+    """The model's options (keys of ``[cst]`` and ``[merge]``), with type, default and meaning."""
+
+    @classmethod
+    def documented(cls) -> tuple[Option, ...]:
+        """The declared :attr:`options`."""
+        return tuple(cls.options)
+
+    @classmethod
+    def complete_options(cls, table: dict[str, Any],
+                         targets: Sequence[np.ndarray] | None) -> dict[str, Any]:
+        """The option table this model runs with, every default written out.
+
+        Args:
+            table: the model keys of the config.
+            targets: the per-step targets of the demonstrations being segmented (one array
+                each, as :meth:`targets_of` reads them), for options the model estimates from
+                the data; None when there is no data at hand (a config is being validated):
+                then such options get placeholder values that only validate the rest.
+
+        Returns:
+            A new table that :meth:`from_config` accepts. The default returns ``table``.
+
+        Raises:
+            ConfigError: an option is needed that neither the table nor the data gives; the
+                message says what to add.
+        """
+        return dict(table)
 
     @classmethod
     def from_config(cls, table: dict[str, Any]) -> SegmentModel:

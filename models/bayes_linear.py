@@ -41,7 +41,8 @@ import jax.scipy.special as jsp
 import numpy as np
 
 from cst_bayes.errors import ConfigError
-from cst_bayes.priors import noise_prior
+from cst_bayes.priors import ESTIMATED_BETA_V, noise_prior, robust_noise_variance
+from cst_bayes.schema import Option
 from cst_bayes.segment_model import SegmentModel, number_option
 
 __all__ = ["BayesLinear", "BayesLinearStats", "WeightPosterior"]
@@ -106,7 +107,60 @@ class BayesLinear(SegmentModel):
         self.v = number_option("bayes_linear", "v", v, 0.0)
         self.gamma = number_option("bayes_linear", "gamma", gamma, 0.0, 1.0, lo_open=False)
 
-    OPTIONS = ("delta", "gamma", "u", "v", "sigma2_v", "beta_v")
+    options = (
+        Option("delta", "float", "1e-4",
+               "lambda, the precision of the weight prior: w | sigma^2 ~ N(0, sigma^2 / lambda "
+               "I) (Eq. 12; read as a precision, see docs/paper.md). Choose it small against "
+               "(typical weight)^-2.", "> 0"),
+        Option("gamma", "float", "1.0",
+               "The discount factor of the returns regressed (Figure 6). 0 regresses the reward "
+               "column itself: a plain changepoint problem on that signal.", "in [0, 1]"),
+        Option("sigma2_v", "float",
+               "required when gamma > 0; with gamma = 0, estimated from the data",
+               "The expected noise variance of the noise prior (footnote 4, read as a scaled "
+               "inverse-chi^2 with beta_v degrees of freedom). Give it with beta_v, or give u "
+               "and v instead. With gamma = 0 and no noise prior, sigma2_v is the robust "
+               "estimate of cst_bayes.priors.robust_noise_variance (pooled over the "
+               "demonstrations of the call) and beta_v is 1; the values used are written "
+               "into the output's config.", "> 0"),
+        Option("beta_v", "float", "required with sigma2_v",
+               "The weight of the noise prior, in pseudo-observations: near 0 is flat (the "
+               "paper: 1e-6), larger pins the noise variance near sigma2_v.", "> 0"),
+        Option("u", "float", "none",
+               "Inverse-gamma scale of the noise prior, instead of sigma2_v and beta_v "
+               "(u = beta_v * sigma2_v).", "> 0"),
+        Option("v", "float", "none",
+               "Inverse-gamma shape of the noise prior, with u (v = beta_v).", "> 0"),
+    )
+    OPTIONS = tuple(o.name for o in options)
+
+    @classmethod
+    def complete_options(cls, table: dict[str, Any],
+                         targets: Sequence[np.ndarray] | None) -> dict[str, Any]:
+        """Every default written out; with ``gamma = 0`` and no noise prior, the noise prior
+        estimated from ``targets`` (:func:`~cst_bayes.priors.robust_noise_variance`).
+
+        Raises:
+            ConfigError: no noise prior and ``gamma > 0`` (returns have no noise level to read
+                off the data): the message says what to add.
+
+        >>> BayesLinear.complete_options({"gamma": 0.0}, [np.r_[0.0, 1.0, 0.0, 1.0, 0.0]])
+        {'delta': 0.0001, 'gamma': 0.0, 'sigma2_v': 0.5, 'beta_v': 1.0}
+        """
+        out = {"delta": 1e-4, "gamma": 1.0, **table}
+        if any(k in table for k in ("sigma2_v", "beta_v", "u", "v")):
+            return out
+        gamma = out["gamma"]
+        if gamma != 0:
+            raise ConfigError(
+                "noise prior missing: give sigma2_v and beta_v (or u and v) in [cst]"
+                + (f" (gamma = {gamma!r} regresses returns)" if "gamma" in table else
+                   " (gamma defaults to 1: returns are regressed)")
+                + "; to segment the reward column as a plain signal set gamma = 0, and the "
+                "noise prior is estimated from the data")
+        if targets is None:  # validation only: any valid prior
+            return {**out, "sigma2_v": 1.0, "beta_v": ESTIMATED_BETA_V}
+        return {**out, "sigma2_v": robust_noise_variance(targets), "beta_v": ESTIMATED_BETA_V}
 
     @classmethod
     def from_config(cls, table: dict[str, Any]) -> BayesLinear:
@@ -134,7 +188,11 @@ class BayesLinear(SegmentModel):
                 raise ConfigError(f"noise prior: {has_uv[0]} given without {missing.pop()}")
             u, v = table["u"], table["v"]
         else:
-            raise ConfigError("noise prior missing: give sigma2_v and beta_v (or u and v)")
+            cls.complete_options(table, None)  # gamma > 0: raises, saying what to add
+            raise ConfigError("noise prior missing: with gamma = 0 it is estimated from the "
+                              "demonstrations when a config is resolved on them (segment and "
+                              "build_tree do it); to build the model directly give sigma2_v "
+                              "and beta_v (or u and v)")
         return cls(delta=table.get("delta", 1e-4), u=u, v=v, gamma=table.get("gamma", 1.0))
 
     def __repr__(self) -> str:

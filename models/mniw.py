@@ -46,6 +46,7 @@ import numpy as np
 
 from cst_bayes.errors import ConfigError, DemonstrationError
 from cst_bayes.runtime.precision import float64
+from cst_bayes.schema import REQUIRED, Option
 from cst_bayes.segment_model import SegmentModel, number_option
 
 __all__ = ["MNIW", "MNIWStats", "MNIWPosterior"]
@@ -111,7 +112,7 @@ class MNIW(SegmentModel):
     With one target it is ``bayes_linear`` with ``v = nu`` and ``u = psi``:
 
     >>> import jax.numpy as jnp, numpy as np
-    >>> from models.bayes_linear import BayesLinear
+    >>> from cst_bayes.models.bayes_linear import BayesLinear
     >>> phi = jnp.asarray(np.random.default_rng(0).normal(size=(5, 2)))
     >>> y = jnp.asarray(np.random.default_rng(1).normal(size=5))
     >>> mniw = MNIW(["a"], delta=0.1, nu=3.0, psi=2.0, gamma=0.5)
@@ -124,7 +125,26 @@ class MNIW(SegmentModel):
     True
     """
 
-    OPTIONS = ("delta", "gamma", "nu", "psi", "targets")
+    options = (
+        Option("targets", "array of strings", REQUIRED,
+               "The target columns regressed jointly (d = their number).",
+               "columns of the demonstration, no duplicates"),
+        Option("nu", "float", REQUIRED,
+               "Degrees of freedom of the inverse-Wishart noise prior.", "> d - 1 and > 0"),
+        Option("psi", "float", REQUIRED,
+               "Scale of the inverse-Wishart noise prior, psi I_d: about nu times the prior "
+               "guess of each target's noise variance.", "> 0"),
+        Option("delta", "float", "1e-4", "lambda, the precision of the weight prior.", "> 0"),
+        Option("gamma", "float", "0.0",
+               "Discount factor; > 0 regresses each target's discounted sum.", "in [0, 1]"),
+    )
+    OPTIONS = tuple(o.name for o in options)
+
+    @classmethod
+    def complete_options(cls, table: dict[str, Any],
+                         targets: Sequence[np.ndarray] | None) -> dict[str, Any]:
+        """Every default written out (``delta``, ``gamma``); nothing is estimated."""
+        return {"delta": 1e-4, "gamma": 0.0, **table}
 
     def __init__(self, targets: Sequence[str] = ("y",), delta: float = 1e-4, nu: float = 3.0,
                  psi: float = 1.0, gamma: float = 0.0) -> None:

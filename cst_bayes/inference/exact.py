@@ -119,7 +119,7 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     >>> import jax.numpy as jnp, numpy as np
     >>> from cst_bayes.inference.data import SegmentationData
     >>> from cst_bayes.inference.result import decode
-    >>> from models.bayes_linear import BayesLinear
+    >>> from cst_bayes.models.bayes_linear import BayesLinear
     >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
     >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
     ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))

@@ -43,7 +43,7 @@ Example: a signal whose mean jumps at step 30 (gamma = 0, a constant basis).
 
 >>> import jax, jax.numpy as jnp, numpy as np
 >>> from cst_bayes.inference.data import SegmentationData
->>> from models.bayes_linear import BayesLinear
+>>> from cst_bayes.models.bayes_linear import BayesLinear
 >>> T = 60
 >>> y = np.where(np.arange(T) < 30, 0.0, 5.0) + np.random.default_rng(0).normal(0, 0.3, T)
 >>> data = SegmentationData(phi=jnp.ones((T, 1, 1)), reward=jnp.asarray(y),

@@ -12,7 +12,7 @@ Example: a mean jump at step 5 of a ten-step signal (``gamma = 0`` regresses the
 
 >>> import jax, jax.numpy as jnp
 >>> from cst_bayes.inference.data import SegmentationData
->>> from models.bayes_linear import BayesLinear
+>>> from cst_bayes.models.bayes_linear import BayesLinear
 >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
 >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
 ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
