@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from typing import ClassVar
 
 import jax.numpy as jnp
 import numpy as np
 
 from cst_bayes.abstraction import Abstraction
 from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.schema import REQUIRED, Option
 
 MAX_EXPONENT_VECTORS = 2**16
 """The most exponent vectors ``(order + 1)^d`` a bounded basis enumerates."""
@@ -102,59 +104,71 @@ def exponents(order: int, dim: int, total_degree: bool = False) -> np.ndarray:
 class ScaledBasis(Abstraction):
     """Common part of the bounded bases: ``order``, ``ranges`` and ``clip``, validated.
 
-    Subclasses keep their own ``__init__`` (its signature is the plugin's option list, see
-    :meth:`Abstraction.option_names`) and call :meth:`_init_scaled` from it.
+    A subclass sets :attr:`ranges_optional`, implements :meth:`_build` (what it derives from
+    the validated options) and the basis itself (``num_features``, ``features``).
 
-    Attributes:
+    Args:
+        name: abstraction name.
+        columns: the state variables it reads.
+        motor: the motor mode it belongs to, or None.
         order: the basis order (>= 0).
-        ranges: one ``(lo, hi)`` per column, or None (only when ranges are optional).
-        clip: clip values outside their range instead of raising.
+        ranges: one ``[lo, hi]`` per column, or None when :attr:`ranges_optional`.
+        clip: clip values outside their range instead of raising (needs ``ranges``).
+
+    Raises:
+        ConfigError: naming the abstraction and the key.
     """
 
     order: int
     ranges: tuple[tuple[float, float], ...] | None
     clip: bool
+    ranges_optional: ClassVar[bool] = False
+    """Whether ``ranges`` may be left out (raw values are then used)."""
 
-    def _init_scaled(
+    @classmethod
+    def documented(cls) -> tuple[Option, ...]:
+        ranges = (Option("ranges", "array of [lo, hi] pairs", "none (raw values)",
+                         "One [lo, hi] per column; each variable is scaled to [0, 1] by it "
+                         "(recommended: raw values make high powers badly conditioned).",
+                         "finite, lo < hi")
+                  if cls.ranges_optional else
+                  Option("ranges", "array of [lo, hi] pairs", REQUIRED,
+                         "One [lo, hi] per column; each variable is scaled to [0, 1] by it. A "
+                         "value outside its range is an error unless clip = true.",
+                         "finite, lo < hi"))
+        return (Option("order", "integer", "1", "The basis order n.", ">= 0"), ranges,
+                Option("clip", "boolean", "false",
+                       "Clip values outside their range instead of raising (needs ranges)."))
+
+    def __init__(
         self,
         name: str,
         columns: Sequence[str],
-        motor: str | None,
-        order: int,
-        ranges: Sequence[Sequence[float]] | None,
-        clip: bool,
-        ranges_optional: bool = False,
+        motor: str | None = None,
+        order: int = 1,
+        ranges: Sequence[Sequence[float]] | None = None,
+        clip: bool = False,
     ) -> None:
-        """Validate and store the base keys, ``order``, ``ranges`` and ``clip``.
-
-        Args:
-            name: abstraction name.
-            columns: the state variables it reads.
-            motor: the motor mode it belongs to, or None.
-            order: the basis order.
-            ranges: one ``[lo, hi]`` per column, or None when ``ranges_optional``.
-            clip: clip values outside their range instead of raising (needs ``ranges``).
-            ranges_optional: whether ``ranges`` may be None (raw values are then used).
-
-        Raises:
-            ConfigError: naming the abstraction and the key.
-        """
         super().__init__(name, columns, motor)
         if not self.columns:
             raise ConfigError(f"abstraction {name!r}: 'columns' must name at least one column "
                               "(a basis without state variables is the 'constant' basis)")
-        if ranges_optional and clip and ranges is None:
+        if self.ranges_optional and clip and ranges is None:
             raise ConfigError(f"abstraction {name!r}: 'clip' needs 'ranges'")
         self.order = parse_order(name, order)
         if (self.order + 1) ** len(self.columns) > MAX_EXPONENT_VECTORS:
             raise ConfigError(f"abstraction {name!r}: order {self.order} over "
                               f"{len(self.columns)} column(s) gives more than "
                               f"{MAX_EXPONENT_VECTORS:,} basis functions; lower 'order'")
-        if ranges_optional and ranges is None:
+        if self.ranges_optional and ranges is None:
             self.ranges = None
         else:
             self.ranges = parse_ranges(name, self.columns, ranges)
         self.clip = parse_clip(name, clip)
+        self._build()
+
+    def _build(self) -> None:
+        """Derive what the basis needs from the validated options (a subclass's hook)."""
 
     def check_states(self, states: np.ndarray) -> None:
         if self.ranges is not None:

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import jax.numpy as jnp
+
 from cst_bayes.abstractions._scaling import ScaledBasis, exponents
 
 
@@ -33,16 +32,7 @@ class Fourier(ScaledBasis):
                       "ranges": [[0.0, 1.0], [-2.0, 3.0]]}
     """What ``cst-bayes check-plugin`` builds it from."""
 
-    def __init__(
-        self,
-        name: str,
-        columns: Sequence[str],
-        motor: str | None = None,
-        order: int = 1,
-        ranges: Sequence[Sequence[float]] | None = None,
-        clip: bool = False,
-    ) -> None:
-        self._init_scaled(name, columns, motor, order, ranges, clip)
+    def _build(self) -> None:
         self._coeffs = exponents(self.order, len(self.columns))
 
     @property

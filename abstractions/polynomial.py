@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import jax.numpy as jnp
+
 from cst_bayes.abstractions._scaling import ScaledBasis, exponents
 
 
@@ -32,16 +31,9 @@ class Polynomial(ScaledBasis):
                       "ranges": [[0.0, 1.0], [-2.0, 3.0]]}
     """What ``cst-bayes check-plugin`` builds it from."""
 
-    def __init__(
-        self,
-        name: str,
-        columns: Sequence[str],
-        motor: str | None = None,
-        order: int = 1,
-        ranges: Sequence[Sequence[float]] | None = None,
-        clip: bool = False,
-    ) -> None:
-        self._init_scaled(name, columns, motor, order, ranges, clip, ranges_optional=True)
+    ranges_optional = True
+
+    def _build(self) -> None:
         self._powers = exponents(self.order, len(self.columns), total_degree=True)
 
     @property

@@ -226,10 +226,10 @@ def bench_many(cfg, model, library, params, B=256, T=1000) -> dict:
 def bench_throughput(N=120, M=60, Q=7, m=4, T=20_000) -> float:
     import jax.numpy as jnp
     import numpy as np
-    from cst_bayes.models.bayes_linear import BayesLinear
 
     from cst_bayes import SegmentationData
     from cst_bayes.inference import online
+    from cst_bayes.models.bayes_linear import BayesLinear
 
     rng = np.random.default_rng(0)
     phi = rng.normal(size=(T, Q, m))

@@ -18,6 +18,7 @@ from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.runtime.precision import float64
+from cst_bayes.schema import Option
 
 if TYPE_CHECKING:
     from cst_bayes.demonstration import Demonstration
@@ -116,6 +117,15 @@ class Abstraction:
         """The plugin-specific keys ``__init__`` accepts."""
         params = inspect.signature(cls.__init__).parameters
         return tuple(p for p in params if p not in ("self", *_BASE_KEYS))
+
+    @classmethod
+    def documented(cls) -> tuple[Option, ...]:
+        """The plugin's options with type, default and meaning, for the configuration
+        reference. Override it to describe them; the default lists each of
+        :meth:`option_names` with its default from ``__init__`` and no description."""
+        params = inspect.signature(cls.__init__).parameters
+        return tuple(Option(name, "", repr(params[name].default), "")
+                     for name in cls.option_names())
 
     @classmethod
     def from_config(cls, table: dict[str, Any]) -> Abstraction:

@@ -49,10 +49,11 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from cst_bayes import plugins
@@ -216,7 +217,8 @@ class MergeConfig:
             replaces ``order`` in every abstraction that has one.
         model_options: the merge model's hyperparameters (its own noise prior and ``delta``;
             ``gamma`` and ``targets`` default to the segmentation's, since both regress the same
-            targets).
+            targets). Empty (the default): the merge model is the segmentation model, with the
+            same options.
         alignment_variance: variance of the isotropic Gaussians of the alignment bias, in the
             abstraction's scaled state space; None switches the bias off.
         wait_tolerance: a segment whose abstraction state moves less than this (max absolute
@@ -232,9 +234,7 @@ class MergeConfig:
     """
 
     order: int = 5
-    model_options: dict[str, Any] = dataclasses.field(
-        default_factory=lambda: {"delta": 1e-4, "sigma2_v": 500.0**2, "beta_v": 1e-6}
-    )
+    model_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     alignment_variance: float | None = None
     wait_tolerance: float = 1e-3
     excise_waits: bool = True
@@ -295,7 +295,9 @@ class CSTConfig:
         resample_to: M < N, the number of particles kept by resampling.
         model: entry-point name of the segment model.
         model_options: hyperparameters passed to the model plugin (for ``bayes_linear``:
-            ``delta``, ``gamma`` and the noise prior).
+            ``delta``, ``gamma`` and the noise prior). There is no default noise prior: give
+            one, or (``bayes_linear`` with ``gamma = 0``) let :meth:`resolved` estimate it from
+            the data.
         resampler: ``stratified_optimal`` (Fearnhead and Liu 2007) or ``systematic``.
         seed: the default PRNG seed of the online detector.
         reward_column: name of the reward column.
@@ -310,9 +312,7 @@ class CSTConfig:
     max_particles: int = 120
     resample_to: int = 60
     model: str = "bayes_linear"
-    model_options: dict[str, Any] = dataclasses.field(
-        default_factory=lambda: {"delta": 1e-4, "gamma": 1.0, "sigma2_v": 3600.0, "beta_v": 1e-6}
-    )
+    model_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     resampler: str = "stratified_optimal"
     seed: int = 0
     reward_column: str = "reward"
@@ -337,7 +337,7 @@ class CSTConfig:
         if not isinstance(acts, list | tuple) or not all(isinstance(a, str) for a in acts):
             raise ConfigError(f"[columns] actions must be a list of column names, got {acts!r}")
         object.__setattr__(self, "action_columns", tuple(acts))
-        self.build_model()  # validates the model options now, not at first use
+        self._validate_model()  # the model options are checked now, not at first use
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -437,14 +437,110 @@ class CSTConfig:
         """The geometric changepoint probability 1/k."""
         return 1.0 / self.expected_length
 
-    def build_model(self):
-        """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance)."""
+    def _model_class(self, table: str):
         from cst_bayes.segment_model import load_model
 
         try:
-            return load_model(self.model).from_config(dict(self.model_options))
-        except (ConfigError, PluginError) as exc:
-            raise type(exc)(f"[cst] {exc} (engine keys: {list(_ENGINE_KEYS)})") from exc
+            return load_model(self.model)
+        except PluginError as exc:
+            raise PluginError(f"[{table}] {exc}") from exc
+
+    def _merge_options(self) -> dict[str, Any]:
+        """``[merge]``'s model options; none: the segmentation model's."""
+        opts = dict(self.merge_settings.model_options)
+        if not opts:
+            return dict(self.model_options)
+        for key in ("gamma", "targets"):  # the merge model regresses the same targets
+            if key in self.model_options and key not in opts:
+                opts[key] = self.model_options[key]
+        return opts
+
+    def _build(self, table: str, options: dict[str, Any], targets=None, validate=False):
+        cls = self._model_class(table)
+        try:
+            if validate:
+                options = cls.complete_options(options, None)
+            return cls.from_config(options)
+        except ConfigError as exc:
+            extra = (f" (engine keys: {list(_ENGINE_KEYS)})"
+                     if table == "cst" and "unknown key" in str(exc) else "")
+            raise ConfigError(f"[{table}] {exc}{extra}") from exc
+
+    def _validate_model(self) -> None:
+        self._build("cst", dict(self.model_options), validate=True)
+        if self.merge is not None and self.merge.model_options:
+            self._build("merge", self._merge_options(), validate=True)
+
+    def resolved(self, demos: Sequence[Any] | None = None, merge: bool = False) -> CSTConfig:
+        """This config with every setting that a run uses written out.
+
+        The model's defaults are filled in (:meth:`SegmentModel.complete_options
+        <cst_bayes.SegmentModel.complete_options>`), and options the model estimates from the
+        data (the ``bayes_linear`` noise prior when ``gamma = 0`` and the file gives none) are
+        estimated from ``demos``, pooled. With ``merge`` the ``[merge]`` table is written out
+        too, its defaults and the merge model's options included. Outputs record the resolved
+        config, so a run can be repeated from its output alone.
+
+        Args:
+            demos: the demonstrations of the run (:class:`~cst_bayes.Demonstration`), or None.
+            merge: also resolve ``[merge]`` (skill trees; segments with merge statistics).
+
+        Raises:
+            ConfigError: an option is needed that neither the config nor the data gives.
+
+        >>> import numpy as np, pandas as pd
+        >>> from cst_bayes import Demonstration
+        >>> c = CSTConfig(model_options={"gamma": 0.0},
+        ...               abstractions=({"name": "level", "columns": [], "basis": "constant"},))
+        >>> y = np.r_[0.0, 1.0, 0.0, 1.0, 0.0]
+        >>> opts = c.resolved([Demonstration(pd.DataFrame({"reward": y}))]).model_options
+        >>> sorted(opts), round(opts["sigma2_v"], 3), opts["beta_v"]
+        (['beta_v', 'delta', 'gamma', 'sigma2_v'], 1.099, 1.0)
+        """
+        cls = self._model_class("cst")
+        targets = None
+        if demos is None:
+            self._no_estimates(cls, "cst", dict(self.model_options))
+            if merge and self.merge_settings.model_options:
+                self._no_estimates(cls, "merge", self._merge_options())
+        else:
+            probe = self._build("cst", dict(self.model_options), validate=True)
+            targets = [np.asarray(probe.targets_of(d)) for d in demos]
+        try:
+            options = cls.complete_options(dict(self.model_options), targets)
+        except ConfigError as exc:
+            raise ConfigError(f"[cst] {exc}") from exc
+        self._build("cst", options)  # a data-driven value is validated like a given one
+        changes: dict[str, Any] = {"model_options": options}
+        if merge:
+            merge_table = self.merge_settings
+            if merge_table.model_options:
+                try:
+                    merge_opts = cls.complete_options(self._merge_options(), targets)
+                except ConfigError as exc:
+                    raise ConfigError(f"[merge] {exc}") from exc
+            else:
+                merge_opts = dict(options)
+            changes["merge"] = dataclasses.replace(merge_table, model_options=merge_opts)
+        return self.replace(**changes)
+
+    @staticmethod
+    def _no_estimates(cls, table: str, options: dict[str, Any]) -> None:
+        needed = cls.estimated_options(options)
+        if needed:
+            raise ConfigError(f"[{table}] {', '.join(needed)} not given: they are estimated from "
+                              "the demonstrations of a run, and none is at hand here; give "
+                              "them in the config (cst-bayes segment DEMO writes the estimate "
+                              "for one demonstration into its output's config)")
+
+    def build_model(self):
+        """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance).
+
+        Raises:
+            ConfigError: the options are incomplete and only data can complete them (build it
+                from :meth:`resolved`).
+        """
+        return self._build("cst", dict(self.model_options))
 
     def build_library(self):
         """The :class:`~cst_bayes.AbstractionLibrary` of the ``[[abstraction]]`` tables."""
@@ -458,17 +554,9 @@ class CSTConfig:
         return self.merge if self.merge is not None else MergeConfig()
 
     def build_merge_model(self):
-        """The merge model: the same plugin with the ``[merge]`` hyperparameters."""
-        from cst_bayes.segment_model import load_model
-
-        opts = dict(self.merge_settings.model_options)
-        for key in ("gamma", "targets"):  # the merge model regresses the same targets
-            if key in self.model_options and key not in opts:
-                opts[key] = self.model_options[key]
-        try:
-            return load_model(self.model).from_config(opts)
-        except (ConfigError, PluginError) as exc:
-            raise type(exc)(f"[merge] {exc}") from exc
+        """The merge model: the same plugin with the ``[merge]`` hyperparameters (none given:
+        the segmentation model's)."""
+        return self._build("merge", self._merge_options())
 
     def build_merge_library(self):
         """The abstraction library with every ``order`` replaced by ``[merge] order``."""

@@ -131,6 +131,12 @@ class SegmentModel:
         return tuple(cls.options)
 
     @classmethod
+    def estimated_options(cls, table: dict[str, Any]) -> tuple[str, ...]:
+        """The options :meth:`complete_options` would estimate from the data for ``table``
+        (none by default)."""
+        return ()
+
+    @classmethod
     def complete_options(cls, table: dict[str, Any],
                          targets: Sequence[np.ndarray] | None) -> dict[str, Any]:
         """The option table this model runs with, every default written out.

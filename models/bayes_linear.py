@@ -135,6 +135,12 @@ class BayesLinear(SegmentModel):
     OPTIONS = tuple(o.name for o in options)
 
     @classmethod
+    def estimated_options(cls, table: dict[str, Any]) -> tuple[str, ...]:
+        """``("sigma2_v", "beta_v")`` when ``gamma = 0`` and the table gives no noise prior."""
+        given = any(k in table for k in ("sigma2_v", "beta_v", "u", "v"))
+        return () if given or table.get("gamma", 1.0) != 0 else ("sigma2_v", "beta_v")
+
+    @classmethod
     def complete_options(cls, table: dict[str, Any],
                          targets: Sequence[np.ndarray] | None) -> dict[str, Any]:
         """Every default written out; with ``gamma = 0`` and no noise prior, the noise prior
@@ -144,8 +150,14 @@ class BayesLinear(SegmentModel):
             ConfigError: no noise prior and ``gamma > 0`` (returns have no noise level to read
                 off the data): the message says what to add.
 
-        >>> BayesLinear.complete_options({"gamma": 0.0}, [np.r_[0.0, 1.0, 0.0, 1.0, 0.0]])
-        {'delta': 0.0001, 'gamma': 0.0, 'sigma2_v': 0.5, 'beta_v': 1.0}
+        >>> BayesLinear.complete_options({"gamma": 0.0, "sigma2_v": 4.0, "beta_v": 1.0}, None)
+        {'delta': 0.0001, 'gamma': 0.0, 'sigma2_v': 4.0, 'beta_v': 1.0}
+        >>> BayesLinear.complete_options({"delta": 1.0}, None)
+        Traceback (most recent call last):
+        ...
+        cst_bayes.errors.ConfigError: noise prior missing: give sigma2_v and beta_v (or u and v) \
+in [cst] (gamma defaults to 1: returns are regressed); to segment the reward column as a plain \
+signal set gamma = 0, and the noise prior is estimated from the data
         """
         out = {"delta": 1e-4, "gamma": 1.0, **table}
         if any(k in table for k in ("sigma2_v", "beta_v", "u", "v")):

@@ -6,11 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 import pytest
+
+from cst_bayes import AbstractionLibrary, ConfigError, Demonstration, DemonstrationError
 from cst_bayes.abstractions.constant import Constant
 from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.abstractions.polynomial import Polynomial
-
-from cst_bayes import AbstractionLibrary, ConfigError, Demonstration, DemonstrationError
 
 
 def test_fourier_is_eq5_full_basis(rng):

@@ -4,10 +4,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy.stats import multivariate_t
 
 from cst_bayes import ConfigError, noise_prior, truncated_returns
+from cst_bayes.models.bayes_linear import BayesLinear
 
 
 def batch_stats(phi, reward, gamma):

@@ -10,6 +10,7 @@ order Fourier features the skill-tree merge uses.
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
 from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.models.bayes_linear import BayesLinear
 

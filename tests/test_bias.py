@@ -5,7 +5,6 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
@@ -15,6 +14,7 @@ from cst_bayes.inference import online
 from cst_bayes.inference.bias import GaussianMixtureBias
 from cst_bayes.inference.data import with_log_bias
 from cst_bayes.inference.result import decode
+from cst_bayes.models.bayes_linear import BayesLinear
 
 
 def test_mixture_density_matches_scipy(rng):

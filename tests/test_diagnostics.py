@@ -7,7 +7,6 @@ import itertools
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy.special import logsumexp
 
 from cst_bayes.diagnostics import pruning_gap, segmentation_mass
@@ -15,6 +14,7 @@ from cst_bayes.errors import ConfigError
 from cst_bayes.inference import posterior as P
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.score import segmentation_log_map
+from cst_bayes.models.bayes_linear import BayesLinear
 
 
 @pytest.mark.slow

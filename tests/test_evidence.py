@@ -3,10 +3,10 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 
 from cst_bayes import SegmentationData
 from cst_bayes.inference.evidence import evidence_matrix, segment_evidence_from, segment_stats
+from cst_bayes.models.bayes_linear import BayesLinear
 
 
 @pytest.fixture

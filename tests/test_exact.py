@@ -8,13 +8,13 @@ from functools import cache
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy.stats import multivariate_t
 
 from cst_bayes.inference import exact
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
+from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.returns import truncated_returns
 
 

@@ -12,12 +12,12 @@
 import numpy as np
 import pandas as pd
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
-from cst_bayes.models.mniw import MNIW
 from scipy.stats import multivariate_t
 
 from cst_bayes import ConfigError, CSTConfig, DemonstrationError, MergeConfig, SkillChain, segment
 from cst_bayes.domains import synthetic
+from cst_bayes.models.bayes_linear import BayesLinear
+from cst_bayes.models.mniw import MNIW
 from cst_bayes.returns import truncated_returns
 
 

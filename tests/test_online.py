@@ -19,7 +19,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from _oracles import raw_segment_evidence
-from cst_bayes.models.bayes_linear import BayesLinear
 
 from cst_bayes import CSTConfig, SegmentationData
 from cst_bayes.domains import synthetic
@@ -30,6 +29,7 @@ from cst_bayes.inference.evidence import evidence_matrix
 from cst_bayes.inference.exact import exact_map_segmentation as exact_viterbi
 from cst_bayes.inference.result import MapSegmentation, decode, unstack
 from cst_bayes.inference.score import log_g, log_survival, segmentation_log_map
+from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.segmentation.pipeline import online_params
 
 TOL = 1e-9
@@ -334,7 +334,8 @@ def test_stack_padded_pads_with_invalid_steps():
 
 
 def test_params_validation():
-    cfg = CSTConfig(expected_length=50, max_particles=120, resample_to=60)
+    cfg = CSTConfig(expected_length=50, max_particles=120, resample_to=60,
+                    model_options={"gamma": 0.0})
     assert online_params(cfg) == online.OnlineParams(1 / 50, 120, 60)
     with pytest.raises(ConfigError, match="resample_to"):
         online.OnlineParams(0.1, 10, 10).checked()

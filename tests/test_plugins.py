@@ -52,7 +52,8 @@ def test_unknown_name_lists_installed(loader, name, group):
 
 
 def test_unknown_basis_in_config_is_a_plugin_error():
-    cfg = CSTConfig(abstractions=({"name": "a", "columns": ["x"], "basis": "wavelet"},))
+    cfg = CSTConfig(model_options={"gamma": 0.0},
+                    abstractions=({"name": "a", "columns": ["x"], "basis": "wavelet"},))
     with pytest.raises(PluginError, match="wavelet.*fourier"):
         cfg.build_library()
 

@@ -18,7 +18,6 @@ import numpy as np
 import pandas as pd
 import pytest
 from _oracles import binomial_band, raw_segment_evidence
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy import stats
 from scipy.special import logsumexp
 
@@ -28,6 +27,7 @@ from cst_bayes.inference import posterior as P
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.result import decode
 from cst_bayes.inference.score import segmentation_log_map
+from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.plotting import plot_posterior
 from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
 

@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from cst_bayes.models.bayes_linear import BayesLinear
 from scipy import stats
 from scipy.special import logsumexp
 
@@ -23,6 +22,7 @@ from cst_bayes.errors import ConfigError
 from cst_bayes.inference import posterior as P
 from cst_bayes.inference.data import SegmentationData
 from cst_bayes.inference.evidence import evidence_matrix
+from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.returns import truncated_returns
 
 

@@ -46,6 +46,8 @@ from cst_bayes.inference.resampling import (
 R = 20_000
 K_SE = 5.0  # standard errors per frequency check: two-sided normal rate 2 Phi(-5) = 5.7e-7
 
+PLAIN = {"gamma": 0.0}  # a plain signal: the noise prior comes from the data
+
 
 def _check_frequencies(keep, pi):
     """Every column's hit count inside its band; returns the per-check false-alarm rates."""
@@ -89,9 +91,9 @@ def test_resamplers_are_entry_points_and_the_config_reads_the_registry():
     assert set(BUILT_IN) <= set(plugins.names(plugins.RESAMPLERS))
     assert load_resampler("stratified_optimal") is stratified_optimal
     assert load_resampler("systematic") is systematic
-    assert CSTConfig(resampler="systematic").resampler == "systematic"
+    assert CSTConfig(resampler="systematic", model_options=PLAIN).resampler == "systematic"
     with pytest.raises(ConfigError, match=r"\[cst\] resampler .*'stratified_optimal'.*'multi'"):
-        CSTConfig(resampler="multi")
+        CSTConfig(resampler="multi", model_options=PLAIN)
     with pytest.raises(PluginError, match="unknown resampler plugin 'multi'; installed"):
         load_resampler("multi")
 

@@ -8,13 +8,13 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 import pytest
+
 from cst_bayes.abstractions.constant import Constant
 from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.abstractions.polynomial import Polynomial
+from cst_bayes.cli import main
 from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.models.mniw import MNIW
-
-from cst_bayes.cli import main
 from cst_bayes.testing import (
     CheckSkipped,
     check_abstraction,

@@ -60,7 +60,10 @@ def local_client(workers: int | None = None, dashboard: bool = True) -> Iterator
 def _load_config(config):
     from cst_bayes.config import CSTConfig
 
-    return config if isinstance(config, CSTConfig) else CSTConfig.from_toml(config)
+    config = config if isinstance(config, CSTConfig) else CSTConfig.from_toml(config)
+    # every file is segmented on its own, whatever else is in the run: nothing may be
+    # estimated from the run's data, so the config must give every option
+    return config.resolved(None)
 
 
 def _frame(rows: list[dict[str, Any]]):

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cst_bayes.config import CSTConfig
+from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import DemonstrationError
 from cst_bayes.returns import truncated_returns
 
@@ -96,7 +97,10 @@ def plot_chain(
     from matplotlib.patches import Patch
 
     config = _config_of(chain)
-    demo = (config or CSTConfig()).demonstration(demo, "demonstration")
+    if config is not None:
+        demo = config.demonstration(demo, "demonstration")
+    elif not isinstance(demo, Demonstration):
+        demo = Demonstration(demo, name="demonstration")
     T = demo.num_steps
     if chain.segments and chain.segments[-1].end != T:
         raise DemonstrationError(

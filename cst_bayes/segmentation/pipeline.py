@@ -171,9 +171,13 @@ def chain_from_result(
                       config=None if config is None else config.to_dict(), demo=demo_name)
 
 
+def _wants_merge(config: CSTConfig, with_merge: bool | None) -> bool:
+    return config.merge is not None if with_merge is None else bool(with_merge)
+
+
 def _merge_builders(config: CSTConfig, library: AbstractionLibrary, with_merge: bool | None):
     """The merge library and model (``[merge]``, defaults without one), or ``(None, None)``."""
-    if not (config.merge is not None if with_merge is None else with_merge):
+    if not _wants_merge(config, with_merge):
         return None, None
     return library.with_options(order=config.merge_settings.order), config.build_merge_model()
 
@@ -210,6 +214,10 @@ def segment(
             ``config.build_library()``); the merge library is it with ``[merge] order``.
         model: the segment model, when already built (default ``config.build_model()``).
 
+    The chain records the config resolved on this demonstration
+    (:meth:`~cst_bayes.CSTConfig.resolved`): every default written out, and a noise prior
+    that the config leaves to the data (``gamma = 0``) estimated from it.
+
     Returns:
         The :class:`~cst_bayes.SkillChain`: segments tiling ``[0, T)``, their abstractions, log
         evidence and statistics, and ``log_map`` in the convention of
@@ -218,6 +226,7 @@ def segment(
     _check_method(method)
     config = as_config(config)
     demo = config.demonstration(demo, "demonstration")
+    config = config.resolved([demo], merge=_wants_merge(config, with_merge))
     library = config.build_library() if library is None else library
     model = config.build_model() if model is None else model
     merge_library, merge_model = _merge_builders(config, library, with_merge)
@@ -246,13 +255,16 @@ def segment_many(
     given: then demonstration ``i``'s chain equals ``segment(demos[i], config, seed=keys[i])``
     whatever else is in the batch (:mod:`cst_bayes.distributed` relies on it). The exact method
     runs them one by one. Both run in up to ``threads`` threads, one batch each (default
-    :func:`cst_bayes.runtime.cores.available`; the results do not depend on it).
+    :func:`cst_bayes.runtime.cores.available`; the results do not depend on it). A noise prior
+    that the config leaves to the data is estimated once, pooled over ``demos`` (so the
+    equality with :func:`segment` above needs a config that gives its noise prior).
     """
     _check_method(method)
     config = as_config(config)
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
     if not demos:
         raise DemonstrationError("segment_many: no demonstrations given")
+    config = config.resolved(demos, merge=_wants_merge(config, with_merge))
     library, model = config.build_library(), config.build_model()
     merge_library, merge_model = _merge_builders(config, library, with_merge)
     datas = [library.prepare(d, model) for d in demos]

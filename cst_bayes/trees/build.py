@@ -208,6 +208,9 @@ def build_tree(
             ``demo0``, ``demo1``, ...). Names must be unique.
         config: a :class:`~cst_bayes.CSTConfig` or the path of a TOML config; supplies both
             models, the detector settings and ``[merge]`` (defaults when the config has none).
+            The forest records it resolved (:meth:`~cst_bayes.CSTConfig.resolved`): every
+            default, ``[merge]`` included, and any value estimated from the demonstrations
+            (pooled over all of them) written out.
         method: the detector, ``"online"`` (Figure 4) or ``"exact"``.
         actions: action columns for the skills' policies (default: the config's
             ``[columns] actions``; none there: no policies).
@@ -221,14 +224,6 @@ def build_tree(
         The :class:`SkillForest`, with a :class:`~cst_bayes.trees.skill.Skill` fitted per node.
     """
     config = as_config(config)
-    merge = config.merge_settings
-    library = library if library is not None else config.build_library()
-    merge_library = library.with_options(order=merge.order)
-    model, merge_model = config.build_model(), config.build_merge_model()  # built once
-    align = merge.alignment_variance is not None if align is None else align
-    if align and merge.alignment_variance is None:
-        raise ConfigError("alignment requested but [merge] alignment_variance is not set")
-    forest = SkillForest(config=config.to_dict())
     demos = [config.demonstration(d, f"demo{i}") for i, d in enumerate(demos)]
     if not demos:
         raise DemonstrationError("build_tree: no demonstrations given")
@@ -237,6 +232,15 @@ def build_tree(
     if dupes:
         raise DemonstrationError(f"build_tree: demonstration names repeat: {dupes}; give each "
                                  "a unique name")
+    config = config.resolved(demos, merge=True)  # the forest records every setting used
+    merge = config.merge_settings
+    library = library if library is not None else config.build_library()
+    merge_library = library.with_options(order=merge.order)
+    model, merge_model = config.build_model(), config.build_merge_model()  # built once
+    align = merge.alignment_variance is not None if align is None else align
+    if align and merge.alignment_variance is None:
+        raise ConfigError("alignment requested but [merge] alignment_variance is not set")
+    forest = SkillForest(config=config.to_dict())
     def segmented(demo: Demonstration, log_bias=None) -> SkillChain:
         return segment(demo, config, method=method, seed=seed, with_merge=True,
                        log_bias=log_bias, library=library, model=model)

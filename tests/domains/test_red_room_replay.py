@@ -6,8 +6,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from cst_bayes.abstractions.fourier import Fourier
 
+from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.domains.red_room.replay import (
     CLEARANCE,
     PERTURBATION,

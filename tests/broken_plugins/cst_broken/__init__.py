@@ -7,10 +7,10 @@ Not installed: ``tests/test_testing.py`` puts ``tests/broken_plugins`` on ``sys.
 
 import jax.numpy as jnp
 import numpy as np
-from cst_bayes.abstractions.fourier import Fourier
-from cst_bayes.models.bayes_linear import BayesLinear, BayesLinearStats
 
+from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.errors import DemonstrationError
+from cst_bayes.models.bayes_linear import BayesLinear, BayesLinearStats
 
 
 class DroppedDiscount(BayesLinear):
