@@ -110,7 +110,7 @@ def point_robot_config(
 
     The default order is 2, not the paper's 1: over this room's distance range (0-721 cm) a
     1st-order Fourier basis bends too much to fit a return that is linear in distance, and long
-    approach segments split in two (measured with the exact Viterbi on seeds 0-2).
+    approach segments split in two (docs/paper.md, "Choices the paper leaves open").
     """
     abstractions = [
         {"name": name, "columns": [f"{name}_dist", f"{name}_angle"], "basis": "fourier",

@@ -2,7 +2,7 @@
 
 Every jitted kernel compiles once per input shape, and a demonstration's length ``T`` is part
 of the shape: without buckets, five demonstrations of 1,548-1,572 steps compile the detector
-five times (about 1.5 s each). :func:`bucket_length` rounds ``T`` up to one of a few lengths
+five times. :func:`bucket_length` rounds ``T`` up to one of a few lengths
 per octave and :func:`pad_steps` pads the arrays there with steps marked ``valid = False``,
 which the detectors skip (state unchanged), so the result on the real steps is identical to the
 unpadded run; callers cut the ``(T,)`` result buffers back to ``T``.

@@ -102,10 +102,8 @@ EVIDENCE_CHUNKS = 4
 """Chunks of :func:`scan_evidence` for inputs of :data:`EVIDENCE_CHUNK_MIN` steps or more.
 
 Each chunk is a scan of its own inside the compiled program, so more chunks do less work,
-``(C + 1) / (2 C)`` of the square, but compile for longer. Measured (exact Viterbi, 2-core
-machine under load, no compilation cache): 8 chunks took T = 3,000 from 1.10 s to 0.60 s warm
-but its first call from 2.8 s to 6.8 s; 4 chunks keep 0.625 of the work for half the extra
-compile time."""
+``(C + 1) / (2 C)`` of the square, but compile for longer; 4 chunks keep 0.625 of the work for
+about half the extra compile time of 8 (benchmarks/README.md has the figures)."""
 
 
 def evidence_chunks(T: int) -> int:

@@ -133,7 +133,7 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     # a length bucket: similar lengths share one compiled pass; the rows of the trailing
     # padding steps are never read (backtracking and ``final`` stop at T_valid). Only up to
     # BUCKET_MAX_STEPS: the pass is O(T^2), so beyond it the padding (up to 13% more work)
-    # costs more than the compilation it saves (about 1 s)
+    # costs more than the compilation it saves
     padded = pad_steps(data, bucket_length(T)) if T <= BUCKET_MAX_STEPS else data
     _, best_pos, best_model, final = viterbi_tables(model, padded, float(p))
     starts, models, num = _backtrack_jit(best_pos, best_model, T_valid)

@@ -128,7 +128,7 @@ def unstack(batch: MapSegmentation) -> list[MapSegmentation]:
     """Split a result with a leading batch axis (from ``segment_many``) into single results.
 
     The batch is copied to host memory once and sliced there (NumPy arrays): slicing every
-    leaf of every member on the device cost one dispatch each, 1.3 s for 64 members.
+    leaf of every member on the device would cost one dispatch each.
     """
     n = int(np.shape(batch.log_map)[0])
     host = jax.device_get(batch)

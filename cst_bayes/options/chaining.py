@@ -19,21 +19,19 @@ The agent's episodes run in JAX (:func:`~cst_bayes.options.agent.episode` with
   balanced classes) and the option becomes available; afterwards only new negatives change it
   (time-outs in :func:`~.agent.episode`), as for the CST agents.
 
-**Why gestation counts episodes** (decision, docs/options.md "Fourth pass"): in Konidaris &
-Barto (2009b) an option is created when its goal is first reached and gestates for a number of
-*episodes*, learning its policy and collecting examples meanwhile; the CST paper's Section 2.3
-describes the same cost ("several episodes for a new skill to be learned followed by another
-several episodes to learn its initiation set"). Counting only goal-reaching episodes (our first
-version) is stricter: with the 2,000-step cap a flat learner reaches Pinball's hole in about 3%
-of episodes, so the first option never finished gestating in 40 episodes and skill chaining
-learned no skill at all.
+**Why gestation counts episodes** (docs/options.md): in Konidaris & Barto (2009b) an option is
+created when its goal is first reached and gestates for a number of *episodes*, learning its
+policy and collecting examples meanwhile; the CST paper's Section 2.3 describes the same cost
+("several episodes for a new skill to be learned followed by another several episodes to learn
+its initiation set"). Counting only goal-reaching episodes (``count="goal_episodes"``) is
+stricter: with a step cap that a flat learner rarely beats on Pinball, the first option never
+finishes gestating and skill chaining learns no skill at all.
 
-Decisions where Konidaris & Barto (2009b) could not be checked here (their text is not in our
-corpus): positives and negatives from the on-policy path as above (their "states visited before
-the goal"), each episode's negatives thinned to at most ``max_negatives`` evenly spaced states
-(bounding the classifier's cost), and option 0 created at the first episode instead of at the
-first goal reach (its gestation counts only goal-reaching episodes, so its classifier is the
-same; its policy merely starts learning earlier).
+Further choices: positives and negatives come from the on-policy path as above (the "states
+visited before the goal"), each episode's negatives are thinned to at most ``max_negatives``
+evenly spaced states (bounding the classifier's cost), and option 0 is created at the first
+episode instead of at the first goal reach (its gestation counts from the first goal entry
+either way, so its classifier is the same; its policy merely starts learning earlier).
 
 >>> st = ChainState.start(max_options=3, num_features=2)
 >>> st.created, st.parent.tolist()

@@ -15,9 +15,9 @@ that paper recommends, so that high-frequency functions move less.
 :func:`full_basis` computes the same numbers (for the whole basis, in the same order) from
 ``2 d`` trigonometric calls instead of ``(n + 1)^d``: ``cos(pi c . x)`` is the real part of
 ``prod_j exp(i pi c_j x_j)``, and each factor comes from ``cos(pi x_j)``, ``sin(pi x_j)`` by the
-multiple-angle recurrence. On Pinball's order-3 basis over 4 variables (256 functions; 10
-evaluations a learning step) that made a CST agent's step 1.9x faster
-(``benchmarks/bench_options.py``).
+multiple-angle recurrence. Pinball's agents evaluate an order-3 basis over 4 variables (256
+functions) about 10 times a learning step, which is where the saving matters
+(``benchmarks/bench_options.py``; benchmarks/README.md has the figures).
 
 >>> np.allclose(full_basis(np.array([0.3, 0.8]), 2), features(np.array([0.3, 0.8]),
 ...                                                          coefficients(2, 2)))

@@ -3,16 +3,14 @@
 The merge step factorises ``m x m`` matrices (``m`` = 36 or 216 for the Red Room's Fourier
 bases) hundreds of times, the initiation classifiers run L-BFGS over 7,000 x 216 features,
 and the ridge policies solve small systems. OpenBLAS splits each such call over all cores;
-on a 2-core machine that shares its cores with anything else, the hand-off between threads
-made a 216 x 216 Cholesky factorisation 100x slower (0.12 s instead of 1.1 ms; measured with
-other jobs on the second core) and ``cst-bayes tree`` on the five Red Room demonstrations
-2.5x slower (30.4 s instead of 12.0 s). JAX's CPU linear algebra calls the same LAPACK, so
-the setting covers it too.
+on a small machine that shares its cores with anything else, the hand-off between threads
+costs far more than such small factorisations (benchmarks/README.md has the figures). JAX's
+CPU linear algebra calls the same LAPACK, so the setting covers it too.
 
 :func:`limit` caps the BLAS thread pools of the running process: ``OPENBLAS_NUM_THREADS`` for
-the libraries not loaded yet (free when called first thing, as the command line does: loading
-SciPy's OpenBLAS early would cost 0.2 s), ``threadpoolctl`` (which scikit-learn already
-depends on) for those already loaded. The ``cst-bayes`` commands call it before they start
+the libraries not loaded yet (free when called first thing, as the command line does; loading
+SciPy's OpenBLAS early to cap it would cost an import), ``threadpoolctl`` (which scikit-learn
+already depends on) for those already loaded. The ``cst-bayes`` commands call it before they start
 (:func:`cst_bayes.cli.guard.run_guarded`); the library itself never changes a caller's
 thread pools: a notebook that wants the same can call ``cst_bayes.runtime.blas_threads.limit()``.
 

@@ -1,8 +1,8 @@
 """JAX's persistent compilation cache, on by default: compile once per machine, not per process.
 
-A fresh ``cst-bayes`` process spends most of its seconds compiling (the online detector's scan
-alone takes about 1.5 s to compile, the segment statistics 0.5 s, and dozens of small ops a few
-hundredths each), while the work itself takes hundredths of a second. JAX can keep compiled
+A fresh ``cst-bayes`` process spends most of its time compiling (the online detector's scan,
+the segment statistics and dozens of small ops), while the work itself is short
+(benchmarks/README.md has the figures). JAX can keep compiled
 executables on disk (``jax_compilation_cache_dir``); this module turns that on the first time
 the library computes anything (:func:`ensure`, called by
 :func:`cst_bayes.runtime.precision.float64`), never at import.

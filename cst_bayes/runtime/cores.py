@@ -4,8 +4,8 @@ The detector's compiled kernels release Python's GIL while they run and, with XL
 set for tiny ops (:mod:`cst_bayes.runtime.xla_cpu`), each runs on one core. So independent kernels
 in two threads use two cores: :func:`thread_map` segments the demonstrations of
 :func:`~cst_bayes.segmentation.pipeline.segment_many` (one batch per thread) and of
-:func:`~cst_bayes.trees.build.build_tree` side by side. Measured on 2 cores: 128 demonstrations
-x 1,000 steps in two half batches in two threads took 5.8 s, in one batch 12.3 s.
+:func:`~cst_bayes.trees.build.build_tree` side by side (benchmarks/README.md has the
+figures).
 
 :func:`available` is the number of cores the process may run on (its CPU affinity), or the
 environment variable ``CST_BAYES_THREADS`` (a positive integer; ``1`` runs everything in the

@@ -3,12 +3,12 @@
 The detector's kernels are long ``lax.scan`` loops over tiny ops (an online step is a few
 thousand flops). XLA's CPU runtime by default uses a *concurrency-optimised* scheduler that
 runs independent ops of a step on different threads of its pool; on a 2-core machine the
-hand-offs between cores cost more than the ops, and the same kernel ran at half its speed
-unless the process was pinned to one core (``taskset -c 0``). Switching that scheduler off
+hand-offs between cores cost more than the ops, and the same kernel runs at half its speed
+unless the process is pinned to one core (``taskset -c 0``). Switching that scheduler off
 (``--xla_cpu_enable_concurrency_optimized_scheduler=false``) makes the default as fast as
-pinned, and it also sped up the batch and the exact pass (``benchmarks/bench_kernel.py``
-measures it side by side). Large ops (matrix products) keep their own intra-op threads; only
-the interleaving of independent small ops changes. Results are bit-identical: the flag
+pinned, and it also speeds up the batch and the exact pass (``benchmarks/bench_kernel.py``;
+benchmarks/README.md has the figures). Large ops (matrix products) keep their own intra-op
+threads; only the interleaving of independent small ops changes. Results are bit-identical: the flag
 changes the order ops are run in, not what they compute.
 
 XLA reads ``XLA_FLAGS`` once, when JAX creates its first backend. So :func:`ensure`, called at

@@ -29,7 +29,7 @@ def block_diagonal_stats(stats: Sequence[Any]) -> Any:
     (``b``) are stacked, scalars (``logdet``, ``sum_r2``) add. Per-step traces (``z``, ``tr1``,
     ``tr2``) are carried along the same way but no evidence reads them.
     """
-    import scipy.linalg  # 0.3 s to import: only where a merge has three or more groups
+    import scipy.linalg  # slow to import: only where a merge has three or more groups
 
     first = stats[0]
     if not hasattr(first, "_fields"):

@@ -187,8 +187,8 @@ class SkillForest:
         are summarised, not stored: refit them with :meth:`fit_skills`.
 
         The document is indented, except each ``merge_stats`` value, written on one line:
-        indenting every number of the statistics made the file ~18 MB for the Red Room tree
-        and kept ``json`` on its pure-Python encoder (10 s); the parsed document is the same."""
+        indenting every number of the statistics doubles the file's size and keeps ``json`` on
+        its slow pure-Python encoder; the parsed document is the same."""
         doc = self.to_dict(with_stats)
         compact: list[str] = []
         for tree in doc["trees"]:

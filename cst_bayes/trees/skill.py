@@ -32,7 +32,7 @@ import numpy as np
 from cst_bayes.errors import CSTError
 from cst_bayes.runtime.precision import float64
 
-if TYPE_CHECKING:  # scikit-learn costs ~1 s to import: only when a skill is fitted
+if TYPE_CHECKING:  # scikit-learn is slow to import: only when a skill is fitted
     from sklearn.linear_model import LogisticRegression, Ridge
 
 __all__ = ["Skill", "POLICY_ALPHAS", "policy_basis", "skill_features", "fit_initiation",
@@ -111,7 +111,7 @@ def fit_policy(features: np.ndarray, actions: np.ndarray, folds: int = 10, seed:
     :class:`~sklearn.linear_model.Ridge` fitted on all the data with it (``alpha_`` is set, as
     on a ``RidgeCV``). Each fold's scores for every penalty come from one eigendecomposition of
     its centred Gram matrix, ``w(lambda) = V (diag(e) + lambda)^-1 V^T X^T y``, instead of one
-    solve per penalty: the same arithmetic, 15-25x faster on the 216-feature hand bases
+    solve per penalty: the same arithmetic, far cheaper on the 216-feature hand bases
     (``tests/test_skill.py`` checks the choice against ``cross_val_score``).
 
     Every validation fold holds at least two samples (R^2 is undefined on one), so at most

@@ -16,8 +16,9 @@ distances and hand differences over ``[-2D, 2D]`` (``D`` the world's diagonal), 
 **Settings** (:data:`PAPER_SEGMENTATION`, :data:`PAPER_MERGE`): k = 50, N = 120, M = 60,
 sigma_v^2 = 8^2, beta_v = 1e-5 with a 1st-order basis for segmentation; a 5th-order basis with
 sigma_v^2 = 90^2, beta_v = 1e-5 for merging. Section 6.1 gives no weight-prior ``delta``; the
-Red Room's 1e-4 (a precision, errata 2) is used. The wait-skill tolerance is in cm / rad of
-the abstraction's columns (errata: noisy sensors need a tolerance above the noise's spread).
+Red Room's 1e-4 (the weight prior's precision, docs/paper.md) is used. The wait-skill
+tolerance is in cm / rad of the abstraction's columns: noisy sensors need a tolerance above the
+noise's spread.
 
 >>> config = corridor_config()
 >>> [a["name"] for a in config.abstractions]
@@ -60,13 +61,10 @@ columns: a standing robot's filtered readings move by 2-4 cm at most; a moving o
 more than 6 cm in three steps).
 
 Why beta_v: with the paper's flat prior each hypothesis fits its own noise variance, and the
-separate hypothesis (twice the weights) fits our nearly noise-free simulated returns so much
-more tightly that it won by 60-550 nats on every pair (errata 9): none of 11 usable
-demonstrations merged (seed 0: 6 trees, 62 skills). An informative prior judges both
-hypotheses against the same expected noise. Measured on the seed-0 demonstrations (11 usable,
-10 of them segmenting into a-f), chains merged into the main one: beta_v = 1e-5, 0 of 11;
-beta_v = 1000 with sigma_v^2 = 10^2, 9; 20^2, 40^2 and 90^2, 10 (all but the one whose
-segmentation is not a-f); see docs/corridor.md."""
+separate hypothesis (twice the weights) fits nearly noise-free simulated returns so much more
+tightly that chains which should merge do not. An informative prior judges both hypotheses
+against the same expected noise (docs/paper.md, "What the merge prior sees"; the evidence for
+this domain is in docs/corridor.md)."""
 
 
 def abstraction_tables(order: int = 1) -> list[dict[str, Any]]:

@@ -10,10 +10,8 @@ states. The policy's Fourier basis spans the ranges the skill's training states 
 those, chosen for the 1st-order segmentation basis, the 5th-order fit is nearly collinear
 and arbitrary off the demonstrated curves. Each state is paired with the command logged a
 reaction time (:data:`REACTION_LAG`) later, the command that answered it. Far from its
-training states a policy acts as at the nearest one (:func:`policy_action`). Measured in
-docs/corridor.md: the whole chain presses the panel from 115 of 120 perturbed starts (seeds
-0-3; 280 of 300 on seeds 0-9) with all three, 97 of 120 with the basis and the lag, 57 with
-the basis alone, 32 with none.
+training states a policy acts as at the nearest one (:func:`policy_action`). The replay
+rates with and without each of the three are in docs/corridor.md.
 ``demos_needed[s]`` is the smallest ``n`` at which at least 9 of 10 replays succeed (None if
 no count up to all the demonstrations does).
 
@@ -35,9 +33,8 @@ extrapolates off them to commands no operator gave (turn rates of -11 rad/s at a
 demonstrated. A state farther than :data:`SUPPORT_RADIUS` from every training state of the
 policy (columns scaled to their visited ranges) is first replaced by the nearest one
 (:func:`policy_action`): the visited basis clips per column, to a box whose corners hold no
-data, and there the fit is as arbitrary as over the declared ranges (c's, at 160 cm from
-orange and +8 degrees, asked for 220 cm/s and a -4.5 rad/s right turn: a robot put down
-turned right of the drive turned further right into the wall; measured in
+data, and there the fit is as arbitrary as over the declared ranges (a robot put down turned
+right of c's drive would be sent at full speed further right, into the wall;
 docs/corridor.md).
 
 **Stopping**: two conditions are measured from the same rollouts (:func:`replay_skill`):
@@ -53,20 +50,17 @@ exceeds the current skill's own at the state. Why not the classifier's own decis
 states against every other demonstration state, with balanced class weights, so its 0.5 line
 is placed by how many states of *all* the other skills lie near it, not by where the current
 skill ends; comparing the two skills that meet at the boundary asks the question the stop is
-for (which skill's states does this one resemble more) with no threshold to choose. Measured
-on the seed-0 demonstrations (10 replays per count, n = 1, 2, 3, 5): the turn d, 7, 6, 7, 8
-of 10 with the 0.5 rule and 9, 8, 9, 9 with the relative one; pushing the door b, 9 and 10 of
-10 at n = 1; a unchanged (8, 0-1, 10, 9). Neither rule makes c's stop work from perturbed
-starts (docs/corridor.md: d's classifier reads the yellow marker, which comes into view only
-once c has turned past its last demonstrated state, and claims states seen from starts no
-demonstration covered).
+for (which skill's states does this one resemble more) with no threshold to choose. Neither
+rule makes c's stop work from perturbed starts (docs/corridor.md: d's classifier reads the
+yellow marker, which comes into view only once c has turned past its last demonstrated state,
+and claims states seen from starts no demonstration covered).
 
 A replay starts with the markers out of view holding the demonstration's values
 (:meth:`~cst_bayes.domains.corridor.sensing.CorridorSensor.remember`): the robot's memory,
 from an unknown marker, so their next measurement restarts the track. (Stored as ordinary
-estimates, the held door value was filtered into the panel's first measurements, giving it
-a bearing 30 degrees off: e's classifier accepted that state 20-25 degrees before the turn was
-done, in every replay of d.)
+estimates, the held door value would be filtered into the panel's first measurements, giving
+it a bearing 30 degrees off, and e's classifier would claim d's states 20-25 degrees before the
+turn is done.)
 
 **Whole chain** (:func:`replay_chain`): the six skills fitted from all the demonstrations
 run in turn from a perturbed start of a, each until its learned stop (or its goal), the next
@@ -168,13 +162,10 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
     cross-validation, :func:`~cst_bayes.trees.skill.fit_policy`) over :func:`visited_basis`
     (``basis="visited"``, the default) or over the abstraction's declared ranges as the tree
     fits it (``"declared"``). ``drop_idle`` leaves out of the regression the steps at which
-    every commanded action is zero (:data:`_IDLE_ACTION`); tried and not the
-    default: it removes the rest point the standing steps at the start of every c put into
-    c's policy (with every seed-0 demonstration and the declared basis, 6 of 10 perturbed c
-    replays never moved), but those steps are also the operator waiting for the door to
-    swing clear and stopping before the turn, and without them the whole chain pressed the
-    panel less often (30 starts on each of seeds 0-3, before the reaction lag: 42 of 120
-    against 57 of 120 with them kept; docs/corridor.md).
+    every commanded action is zero (:data:`_IDLE_ACTION`); not the default: it removes
+    the rest point that the standing steps at the start of every c put into c's policy, but
+    those steps are also the operator waiting for the door to swing clear and stopping before
+    the turn, and without them the whole chain presses the panel less often.
 
     **Reaction lag**: the state at step ``t`` of a segment is paired with the command logged
     at ``t + lag`` (:data:`REACTION_LAG` = 3 steps by default; ``lag=0``: the tree's own
@@ -199,8 +190,8 @@ def fit_skill(letter: int, data: list[tuple[Any, pd.DataFrame, dict[str, Any]]],
         basis: ``"visited"`` or ``"declared"``: the ranges of the policy's Fourier basis.
         support: act at the nearest training state when a state lies farther than this from
             every one (distances in the training states scaled to their visited ranges; see
-            :func:`policy_action`; default :data:`SUPPORT_RADIUS`); None: never (the
-            basis's box clip only, the previous version).
+            :func:`policy_action`; default :data:`SUPPORT_RADIUS`); None: never (only the
+            basis's clip to the box of the visited ranges).
 
     Returns:
         The :class:`~cst_bayes.trees.skill.Skill` (policy actions: the motor mode's columns),

@@ -1,9 +1,9 @@
 """The Pinball CST configuration (Section 5.2 of the paper).
 
 * Segmentation: k = 100, N = 50 particles resampled to M = 30 (the paper prints "N = 30 and
-  M = 50", which cannot be: M is what N resamples down to; errata 7), a first-order Fourier
+  M = 50", which cannot be: M is what N resamples down to; docs/paper.md), a first-order Fourier
   basis over the four state variables (``2^4 = 16`` functions), noise prior sigma_v^2 = 15^2
-  with beta_v = 1e-4, gamma = 1, weight-prior precision delta = 1e-4 (errata 2).
+  with beta_v = 1e-4, gamma = 1, weight-prior precision delta = 1e-4 (docs/paper.md).
 * One abstraction (``ball``: x, y, xdot, ydot); no abstraction library.
 * Merging: the full 3rd-order Fourier basis (``4^4 = 256`` functions), delta = 1e-4, and an
   informative noise prior (:data:`MERGE_PRIOR`: sigma_v^2 = 15^2, beta_v = 1000) in place of
@@ -52,14 +52,15 @@ ALIGNMENT_VARIANCE = 0.5**2
 
 PAPER_MERGE_PRIOR: dict[str, float] = {"sigma2_v": 15.0**2, "beta_v": 1e-4}
 """The segmentation's noise prior, which Section 5.2 implies for merging too (it names no other).
-Measured on the seed-0 pairs 0 and 1: no pair merges, with or without the bias (the final skills'
-merged-minus-separate log evidence is about -85 nats): errata 9's flat-prior failure on
-noise-free simulated returns."""
+With it no pair merges, with or without the bias: on noise-free simulated returns a flat prior
+lets each hypothesis fit its own noise variance (docs/paper.md, "What the merge prior sees";
+docs/pinball.md)."""
 
 MERGE_PRIOR: dict[str, float] = {"sigma2_v": 15.0**2, "beta_v": 1000.0}
 """The merge noise prior used: the same expected noise variance (15^2) held with confidence
 (beta_v = 1000 pseudo-observations), so that "merged" and "separate" are judged against the same
-noise level rather than each fitting its own (errata 9; the Red Room uses the same device)."""
+noise level rather than each fitting its own (docs/paper.md; the Red Room uses the same
+device)."""
 
 MERGE: dict[str, Any] = {"order": 3, "delta": 1e-4, **MERGE_PRIOR,
                          "alignment_variance": ALIGNMENT_VARIANCE}

@@ -33,7 +33,7 @@ import numpy as np
 __all__ = ["REPORT_EPISODES", "load_trees", "ci95", "trees_digest", "provenance", "run_span", "run"]
 
 REPORT_EPISODES = (1, 5, 10, 20, 50, 150)
-"""The episodes the issue asks the curves' values at (those within the run are reported)."""
+"""The episodes at which ``summary.json`` reports the curves' values (those within the run)."""
 
 
 def run_span(ids: Sequence[int]) -> str:

@@ -3,9 +3,9 @@
 **The task.** The paper's instance (:data:`~.experiment.MAP`); each episode starts, at rest, at
 one of the map's two start states drawn uniformly (the paper's Figure 8 has two starts and does
 not say how episodes pick one). An episode ends in the hole or after ``max_steps`` steps (the
-paper states no cap; its Figure 11 starts near -18 x 10^4, i.e. tens of thousands of steps, far
-beyond what 2 shared cores can simulate for 100 runs: the cap is ours and bounds the worst
-return at about ``-5 max_steps``).
+paper states no cap; its Figure 11 starts near -18 x 10^4, i.e. tens of thousands of steps,
+which 100 runs cannot afford on a CPU: the cap is ours and bounds the worst return at about
+``-5 max_steps``).
 
 **Features.** Everything (top-level values, option policies, initiation sets) reads one full
 Fourier basis of order :data:`ORDER` over ``(x, y, xdot, ydot)`` scaled to [0, 1] by the
@@ -30,17 +30,15 @@ agents (the skills a skill-chaining run learned in ``pretrain`` episodes, withou
 values); ``replay_chaining`` replays the whole demonstrations into the task's values first
 (:func:`task_replay`, Section 5.3's side remark).
 
-**Parameters** (:data:`AGENT`): Konidaris & Barto (2009b) state their Pinball learners' settings
-in their text, which is not in our corpus; the values are our choices (docs/options.md has the
-table and the measurements behind it): gamma = 1; Watkins traces lambda = 0.9 at both levels
-(on pynball-rl's easy map a flat learner with traces reached the hole in 80% of episodes 36-40,
-58% without); rates 0.001 with the Fourier per-function scaling ``1 / ||c||`` (with traces the
-effective step is about half way to the target); epsilon = 0.01 at both levels; an option's
-pseudo-reward on reaching its goal +10,000, the hole's reward; initiation-set step 0.5 per new
-negative; replay at :data:`REPLAY_ALPHA` = 0.01 (0.001 left the values far below the bonus).
-The option budget is 70 steps, the longest demonstrated segment (69) rounded up: every
-demonstrated execution fits, and a failing option hands control back early (budget 100 reached
-the hole in 34% of capped episodes, 70 and 40 in 46-49%, docs/options.md).
+**Parameters** (:data:`AGENT`; docs/options.md has the table and the measurements behind
+it): gamma = 1; Watkins traces lambda = 0.9 at both levels (traces learn about twice as fast as
+one-step updates with a reward reached after hundreds of steps); rates 0.001 with the Fourier
+per-function scaling ``1 / ||c||`` (with traces the effective step is about half way to the
+target); epsilon = 0.01 at both levels; an option's pseudo-reward on reaching its goal +10,000,
+the hole's reward; initiation-set step 0.5 per new negative; replay at :data:`REPLAY_ALPHA` =
+0.01 (0.001 leaves the values far below the bonus). The option budget is 70 steps, the longest
+demonstrated segment (69) rounded up: every demonstrated execution fits, and a failing option
+hands control back early.
 
 **CST option policies read their own box** (:func:`skill_box`): the same order-3 Fourier basis,
 but over the state rescaled to the bounding box of the skill's demonstrated segment (widened by
@@ -225,9 +223,8 @@ def tree_order(skills: list[dict[str, Any]]) -> list[dict[str, Any]]:
     choice, so in this order a state where several skills can start (initiation sets overlap
     where consecutive segments meet, and off the demonstrated paths) starts the skill nearest
     to the task's goal, the way a chain is executed. Before the top level has learned anything
-    (all values zero) the demonstration order's ties had sent the ball back and forth between
-    two skills whose sets overlap (measured: 2,000 steps of alternating skills 2 and 3 on the
-    fixture tree, docs/options.md).
+    (all values zero), ties broken in demonstration order can send the ball back and forth
+    between two skills whose sets overlap for a whole episode (docs/options.md).
     """
     by_id = {s["id"]: s for s in skills}
 
@@ -334,7 +331,7 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
     runs share its batch (the runs can be split between processes)."""
     if after is None:
         run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
-    else:  # the recorded path: batch_episode writes it in place (1.5x faster than vmap)
+    else:  # the recorded path: batch_episode writes it in place (faster than vmap)
         run = jax.jit(lambda ag, k: batch_episode(task, cfg, ag, k, record=True))
     key = jax.random.PRNGKey(seed)
     ids = jnp.arange(first_run, first_run + runs)

@@ -97,7 +97,8 @@ CIRCLE_COS = 0.15
 """Below this cosine of the spiral's bearing (beyond about 81 degrees from the heading) the
 align phase drives along the spiral at full speed instead of keeping the distance's rate (which
 would take a speed above :data:`V_ALIGN_MAX`); without it a robot that starts nearly at the
-pre-approach distance but far round the object stood still until the phase timed out."""
+pre-approach distance but far round the object would stand still until the phase timed
+out."""
 TURN_OPEN_DONE = 0.05
 """Bearing error (rad) at which the align's opening turn in place ends (the spiral's bearing
 feedback steers out the rest while driving)."""

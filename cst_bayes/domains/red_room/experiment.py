@@ -27,13 +27,10 @@ MERGE_PRIOR: dict[str, float] = {"sigma2_v": 40.0**2, "beta_v": 1000.0}
 beta_v = 1e-6; docs/red_room.md).
 
 With a flat prior each hypothesis fits its own noise variance, and Eq. 15's block basis (twice
-the weights) fits two 250-step drive-through segments so much more tightly that "separate" won
-by 50-330 nats on every measured pair: the torso-entrance skills never merged (seed 0: one tree
-of 39 skills). An informative prior judges both hypotheses against the same expected noise.
-Measured on three pairs of the seed-0 demonstrations, merged minus separate log evidence for
-each of the ten skills: flat prior, skill H fails on 3 of 3 pairs and A, D, G on some;
-sigma2_v = 10^2 (beta_v 1000), A fails on 2 of 3 pairs; 20^2, on 1 of 3; 40^2 and 80^2, all ten
-skills merge on all three pairs."""
+the weights) fits two long drive-through segments so much more tightly that "separate" wins and
+the chains do not merge. An informative prior judges both hypotheses against the same expected
+noise (docs/paper.md, "What the merge prior sees"; the evidence for this domain is in
+docs/red_room.md)."""
 
 PAPER_TABLE2 = (
     ("A", "torso-button", "Align with the button."),

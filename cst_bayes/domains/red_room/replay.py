@@ -261,7 +261,8 @@ class _Runner:
 
 class _FourierEval:
     """A Fourier abstraction's features in plain numpy for one state at a time (the replay's
-    hot loop: the jax path costs ~1 ms a call); None from :meth:`of` for any other basis."""
+    hot loop, where a JAX call's dispatch costs more than the arithmetic; benchmarks/README.md);
+    None from :meth:`of` for any other basis."""
 
     def __init__(self, abstraction: Any) -> None:
         self.lo = np.array([r[0] for r in abstraction.ranges], dtype=float)
