@@ -2,17 +2,14 @@
 
 Each episode step of a CST agent (9 options on the fixture tree ``tests/fixtures/pinball_trees``)
 evaluates every option's policy features (the order-3 Fourier basis over the state rescaled to
-the option's box) and the top level's. The changes measured against the default baseline
-``c58a805``: the basis by the product of per-variable harmonics
-(:func:`cst_bayes.options.fourier.full_basis`, 8 trigonometric calls a box instead of 256),
-trace updates as one-hot sums instead of scatters, and the learners in float32
-(:data:`cst_bayes.domains.pinball.learning.PRECISION`; the simulator stays in float64). This
-script times one capped episode (top-level epsilon = 1, so no run ends early: every run takes
-``--max-steps`` steps) for 10 and 100 vmapped runs, with ``--baseline``'s code (checked out
-with ``git worktree`` into a temporary folder) and with this checkout's in float64 and in
-float32, one after the other in subprocesses on the same CPUs, and prints microseconds per
-agent-step and the ratios. Compilation is excluded. (Before ``c58a805``: carrying the features
-of the state a step ends in into the next step gave 1.23-1.40x against ``fb52b62``.)
+the option's box, :func:`cst_bayes.options.fourier.full_basis`) and the top level's, and
+updates the eligibility traces of every option. This script times one capped episode
+(top-level epsilon = 1, so no run ends early: every run takes ``--max-steps`` steps) for 10 and
+100 vmapped runs, with ``--baseline``'s code (checked out with ``git worktree`` into a
+temporary folder) and with this checkout's in float64 and in float32
+(:data:`cst_bayes.domains.pinball.learning.PRECISION`; the simulator stays in float64), one
+after the other in subprocesses on the same CPUs, and prints microseconds per agent-step and
+the ratios. Compilation is excluded.
 
 Usage::
 

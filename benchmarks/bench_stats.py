@@ -1,4 +1,4 @@
-"""Steps per second of update + log_evidence for a bank of particles (issue 2's benchmark).
+"""Steps per second of update + log_evidence for a bank of particles: incremental vs direct.
 
 Compares, in one run on the same data, the incremental statistics of ``bayes_linear``
 (Sherman-Morrison inverse and determinant-lemma log-determinant: O(m^2) a step) under
