@@ -5,11 +5,12 @@ The order-``n`` basis over ``d`` state variables scaled to [0, 1] has the ``(n +
 Gradient steps use a per-function learning rate ``alpha / ||c||`` (``alpha`` for ``c = 0``), as
 that paper recommends, so that high-frequency functions move less.
 
->>> import numpy as np
+>>> import jax, numpy as np
 >>> C = coefficients(2, 1)
 >>> C.tolist()
 [[0, 0], [0, 1], [1, 0], [1, 1]]
->>> np.round(np.asarray(features(np.array([0.5, 0.0]), C)), 6).tolist()
+>>> with jax.enable_x64(True):  # float64 inputs; the learners pass their own precision
+...     np.round(np.asarray(features(np.array([0.5, 0.0]), C)), 6).tolist()
 [1.0, 1.0, 0.0, 0.0]
 
 :func:`full_basis` computes the same numbers (for the whole basis, in the same order) from
@@ -19,8 +20,9 @@ multiple-angle recurrence. Pinball's agents evaluate an order-3 basis over 4 var
 functions) about 10 times a learning step, which is where the saving matters
 (``benchmarks/bench_options.py``; benchmarks/README.md has the figures).
 
->>> np.allclose(full_basis(np.array([0.3, 0.8]), 2), features(np.array([0.3, 0.8]),
-...                                                          coefficients(2, 2)))
+>>> with jax.enable_x64(True):
+...     x = np.array([0.3, 0.8])
+...     bool(np.allclose(full_basis(x, 2), features(x, coefficients(2, 2))))
 True
 """
 
