@@ -139,3 +139,50 @@ def test_cli_help_imports_no_simulator_and_prints_no_banner():
     assert run.returncode == 0, run.stderr
     assert "red-room" in run.stdout and "LOADED []" in run.stdout
     assert run.stderr == ""
+
+
+def test_the_public_namespace_is_only_the_public_api():
+    names = dir(cst_bayes)
+    assert sorted(names) == sorted([*cst_bayes.__all__, "__version__"])
+    for private in ("Any", "TYPE_CHECKING", "annotations", "importlib"):
+        assert private not in names
+
+
+def test_version_comes_from_the_package_metadata():
+    from importlib.metadata import version
+
+    assert cst_bayes.__version__ == version("cst-bayes")
+    assert cst_bayes.__version__[0].isdigit()
+
+
+def test_the_built_in_plugins_install_inside_the_package(tmp_path):
+    """Nothing named ``models`` or ``abstractions`` is importable outside the repository; the
+    entry points name ``cst_bayes.models`` and ``cst_bayes.abstractions``."""
+    code = ("import importlib.util, json\n"
+            "from importlib.metadata import entry_points\n"
+            "print(json.dumps({'top': [m for m in ('models', 'abstractions') "
+            "if importlib.util.find_spec(m) is not None],\n"
+            " 'eps': sorted(e.value for g in ('cst_bayes.models', 'cst_bayes.abstractions') "
+            "for e in entry_points(group=g))}))\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path, env={"PATH": "/usr/bin:/bin"})
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["top"] == []
+    assert {v.split(".")[1] for v in out["eps"]} == {"models", "abstractions"}
+    assert all(v.startswith("cst_bayes.") for v in out["eps"])
+
+
+def test_reprs_are_short():
+    import numpy as np
+    import pandas as pd
+
+    chain = cst_bayes.segment(
+        pd.DataFrame({"reward": np.r_[np.zeros(30), np.ones(30)]}),
+        cst_bayes.CSTConfig(model_options={"gamma": 0.0, "sigma2_v": 0.01, "beta_v": 1.0},
+                            abstractions=({"name": "level", "columns": [],
+                                           "basis": "constant"},)),
+        method="exact")
+    text = repr(chain)
+    assert len(text) < 200 and "\n" not in text and "level[0:30]" in text
+    assert "stats" not in repr(chain[0]) and len(repr(chain[0])) < 100
