@@ -6,11 +6,13 @@ generic name lands top-level in site-packages. pyproject.toml cannot combine pac
 with such a mapping, hence this file.
 """
 
-from setuptools import find_packages, setup
+from setuptools import find_namespace_packages, setup
 
 PLUGIN_FOLDERS = {"cst_bayes.models": "models", "cst_bayes.abstractions": "abstractions"}
 
 setup(
-    packages=find_packages(include=["cst_bayes", "cst_bayes.*"]) + sorted(PLUGIN_FOLDERS),
+    # namespace discovery, so that the data folders (domains/*/data, schemas) install too
+    packages=find_namespace_packages(include=["cst_bayes", "cst_bayes.*"],
+                                     exclude=["*.__pycache__"]) + sorted(PLUGIN_FOLDERS),
     package_dir=PLUGIN_FOLDERS,
 )

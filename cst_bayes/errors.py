@@ -36,13 +36,16 @@ class MissingExtraError(CSTError, ImportError):
     ``pip install "cst-bayes[EXTRA]"`` that adds it."""
 
 
-def require_extra(module: str, extra: str, feature: str):
+def require_extra(module: str, extra: str, feature: str, packages: tuple[str, ...] = ()):
     """Import ``module``, or raise :class:`MissingExtraError` naming the extra that provides it.
 
     Args:
         module: the importable name (``"pybullet"``).
         extra: the ``cst-bayes`` extra that installs it (``"sim"``).
         feature: what needs it, for the message (``"the Red Room simulator"``).
+        packages: the top-level packages the extra installs (default: ``module``'s own); a
+            missing one of them means the extra is missing, any other missing module is a
+            broken install and propagates.
 
     Returns:
         The imported module.
@@ -58,7 +61,8 @@ installed: pip install "cst-bayes[sim]"
     try:
         return importlib.import_module(module)
     except ModuleNotFoundError as exc:
-        if exc.name is not None and exc.name.split(".")[0] != module.split(".")[0]:
+        ours = packages or (module.split(".")[0],)
+        if exc.name is not None and exc.name.split(".")[0] not in ours:
             raise  # the module is there but one of its own imports is broken
         raise MissingExtraError(f"{feature} needs {module}, which is not installed: "
                                 f'pip install "cst-bayes[{extra}]"') from exc

@@ -29,7 +29,7 @@ from cst_bayes.distributed.manifest import (
 )
 from cst_bayes.distributed.seeds import SEED_RULE, demo_seed
 from cst_bayes.distributed.task import SEGMENT_COLUMNS, failed_record, segment_batch
-from cst_bayes.errors import ConfigError, one_line
+from cst_bayes.errors import ConfigError, one_line, require_extra
 from cst_bayes.output import atomic_write
 
 __all__ = ["SEGMENTS", "local_client", "segment_files"]
@@ -46,6 +46,7 @@ def local_client(workers: int | None = None, dashboard: bool = True) -> Iterator
             thread: JAX parallelises inside a process, Dask across processes.
         dashboard: serve the dashboard on a free loopback port (its pages need ``bokeh``).
     """
+    require_extra("dask.distributed", "dask", "segmenting on Dask", ("dask", "distributed"))
     from dask.distributed import Client, LocalCluster
 
     n = (os.cpu_count() or 1) if workers is None else int(workers)
@@ -193,6 +194,7 @@ def _run(client, todo: list[Path], config, method: str, seed: int, batch_size: i
          with_merge, out: Path | None, done: dict, failed: dict, rows: list, pids: dict,
          progress: Callable[[int], None] | None) -> None:
     """Submit one task per batch and take in each result once, as it completes."""
+    require_extra("dask.distributed", "dask", "segmenting on Dask", ("dask", "distributed"))
     from dask.distributed import as_completed
 
     lengths = [num_rows(f) for f in todo]
