@@ -569,8 +569,8 @@ class CSTConfig:
         return Demonstration.from_csv(path, reward=self.reward_column, motor=self.motor_column)
 
     def demonstration(self, frame, name: str = "demonstration"):
-        """Wrap a DataFrame with this config's reward and motor columns (a
-        :class:`~cst_bayes.Demonstration` is returned as it is).
+        """Wrap a DataFrame with this config's reward and motor columns, or read the file at a
+        path (a :class:`~cst_bayes.Demonstration` is returned as it is).
 
         Raises:
             DemonstrationError: ``frame`` is neither a DataFrame nor a Demonstration.
@@ -581,9 +581,11 @@ class CSTConfig:
 
         if isinstance(frame, Demonstration):
             return frame
+        if isinstance(frame, str | Path):
+            return self.load_demonstration(frame)
         if not isinstance(frame, pd.DataFrame):
-            raise DemonstrationError(f"{name}: expected a Demonstration or a pandas DataFrame, "
-                                     f"got {type(frame).__name__}")
+            raise DemonstrationError(f"{name}: expected a Demonstration, a pandas DataFrame or "
+                                     f"the path of a file, got {type(frame).__name__}")
         return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)
 
 
