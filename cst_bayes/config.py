@@ -1,6 +1,16 @@
 """CSTConfig: the TOML schema, its validation, and builders for models and libraries.
 
-Example file::
+A minimal file for a plain signal (the ``reward`` column segmented as it is, ``gamma = 0``; the
+noise prior is then estimated from the data when the file gives none)::
+
+    [cst]
+    gamma = 0.0
+    [[abstraction]]
+    name = "level"
+    columns = []
+    basis = "constant"
+
+A robot demonstration (returns regressed on two state variables, Eq. 12)::
 
     [cst]
     expected_length = 150    # k; geometric segment lengths, p = 1/k
@@ -25,28 +35,131 @@ Example file::
     sigma2_v = 250000.0
     beta_v = 1e-6
 
-Every table rejects unknown keys, naming the key and the valid ones: a typo is never ignored.
-Keys of ``[cst]`` that the engine does not own (``delta``, ``gamma``, the noise prior) go to the
-segment-model plugin named by ``model`` (default ``bayes_linear``), which validates them.
+Every key is declared once, with its type, default and meaning (:data:`ENGINE_KEYS` and the
+plugins' ``options``; :func:`config_keys` lists them all, and the configuration reference is
+generated from it). Every table rejects unknown keys, naming the key and the valid ones: a typo
+is never ignored. Keys of ``[cst]`` that the engine does not own (``delta``, ``gamma``, the
+noise prior) go to the segment-model plugin named by ``model`` (default ``bayes_linear``), which
+validates them. A model never falls back on a domain's priors: what the file leaves out is
+either a documented default of the model, estimated from the data being segmented
+(:meth:`CSTConfig.resolved`), or an error that says what to add.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
+from cst_bayes.schema import REQUIRED, ConfigKey, Option
 
-__all__ = ["CSTConfig", "MergeConfig", "as_config"]
-_ENGINE_KEYS = ("expected_length", "max_particles", "resample_to", "model", "resampler", "seed")
-_MERGE_ENGINE_KEYS = ("order", "alignment_variance", "wait_tolerance", "excise_waits", "overlap",
-                      "policy_order", "policy_folds")
+__all__ = ["ENGINE_KEYS", "CSTConfig", "ConfigKey", "MergeConfig", "as_config", "config_keys"]
+
+MAX_PARTICLES = 100_000
+"""The largest ``max_particles`` a config accepts: every slot carries a statistics pytree."""
+MAX_SEED = 2**63 - 1
+"""The largest seed (JAX PRNG seeds are 64-bit integers)."""
+
+
+def _key(table: str, *args: str) -> ConfigKey:
+    return ConfigKey.of(table, Option(*args), "engine")
+
+
+ENGINE_KEYS: tuple[ConfigKey, ...] = (
+    _key("cst", "expected_length", "float", "150",
+         "k, the expected segment length: changepoints are a geometric process with "
+         "probability p = 1/k per step (Section 3).", ">= 1"),
+    _key("cst", "max_particles", "integer", "120",
+         "N, the number of live particles (candidate last changepoints) that triggers "
+         "resampling in the online detector (Figure 4).", f"2 to {MAX_PARTICLES}"),
+    _key("cst", "resample_to", "integer", "60",
+         "M, the number of particles resampling keeps (Fearnhead and Liu 2007).",
+         ">= 1 and < max_particles"),
+    _key("cst", "model", "string", "bayes_linear",
+         "The segment model: an entry of the cst_bayes.models entry-point group. Its options "
+         "are further keys of [cst] (and of [merge], for the merge model).",
+         "an installed model (built in: bayes_linear, mniw)"),
+    _key("cst", "resampler", "string", "stratified_optimal",
+         "How the online detector resamples its particles: an entry of the "
+         "cst_bayes.resamplers group.",
+         "an installed resampler (built in: stratified_optimal, systematic)"),
+    _key("cst", "seed", "integer", "0",
+         "The default seed of the online detector (the command line's --seed replaces it).",
+         f"0 to {MAX_SEED}"),
+    _key("columns", "reward", "string", "reward",
+         "The column of per-step rewards; with gamma = 0 it is the signal that is segmented."),
+    _key("columns", "motor", "string", "none",
+         "The column of motor modes (integers or strings): a segment never spans a change of "
+         "motor mode, and an abstraction with a motor explains only its own mode's steps "
+         "(Section 6.1). None: no motor rule."),
+    _key("columns", "actions", "array of strings", "[]",
+         "The continuous action columns the skills' policies predict (skill trees only)."),
+    _key("abstraction", "name", "string", REQUIRED,
+         "The abstraction's name, as it appears in the output.", "non-empty, unique"),
+    _key("abstraction", "columns", "array of strings", REQUIRED,
+         "The state variables it reads, in order; may be empty for the constant basis.",
+         "columns of the demonstration, no duplicates"),
+    _key("abstraction", "basis", "string", REQUIRED,
+         "The basis: an entry of the cst_bayes.abstractions group. Its options are further "
+         "keys of the same table.",
+         "an installed abstraction (built in: fourier, polynomial, constant)"),
+    _key("abstraction", "motor", "string", "none",
+         "The motor mode this abstraction belongs to; none: it explains steps in any mode."),
+    _key("merge", "order", "integer", "5",
+         "The basis order of the merge statistics (Section 4; the paper uses 5th or 3rd order "
+         "Fourier); it replaces order in every abstraction that has one.", ">= 0"),
+    _key("merge", "alignment_variance", "float", "none (no alignment bias)",
+         "Variance of the isotropic Gaussians of the alignment bias (end of Section 4), in "
+         "the abstraction's scaled state space.", "> 0"),
+    _key("merge", "wait_tolerance", "float", "1e-3",
+         "A segment whose abstraction state moves less than this (largest absolute change of "
+         "any column, in the column's units) is a wait skill (footnote 7). With noisy sensing "
+         "set it above the noise's range.", ">= 0"),
+    _key("merge", "excise_waits", "boolean", "true",
+         "Remove wait skills before merging."),
+    _key("merge", "overlap", "string", "bounding_box",
+         "The boundary test between a skill and its candidate parent: an entry of the "
+         "cst_bayes.overlap_tests group.", "an installed test (built in: bounding_box, none)"),
+    _key("merge", "policy_order", "integer", "5",
+         "Fourier order of the skills' ridge-regression policies.", ">= 0"),
+    _key("merge", "policy_folds", "integer", "10",
+         "Cross-validation folds that choose the policies' ridge penalty.", ">= 2"),
+)
+"""Every key the engine itself reads, table by table; plugins declare the rest."""
+
+_ENGINE_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "cst")
+_COLUMN_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "columns")
+_MERGE_ENGINE_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "merge")
+
+
+def config_keys() -> list[ConfigKey]:
+    """Every key a configuration accepts: the engine's and every installed plugin's.
+
+    A model's options are keys of ``[cst]`` (and of ``[merge]``, for the merge model); an
+    abstraction's are keys of its ``[[abstraction]]`` table. A plugin that declares no
+    ``options`` contributes its option names with an empty description.
+
+    >>> keys = config_keys()
+    >>> [k.owner for k in keys if k.table == "cst" and k.name == "sigma2_v"]
+    ['model bayes_linear']
+    """
+    from cst_bayes.abstraction import load_abstraction
+    from cst_bayes.segment_model import load_model
+
+    out = list(ENGINE_KEYS)
+    for name in plugins.names(plugins.MODELS):
+        out.extend(ConfigKey.of("cst", o, f"model {name}") for o in load_model(name).documented())
+    for name in plugins.names(plugins.ABSTRACTIONS):
+        out.extend(ConfigKey.of("abstraction", o, f"abstraction {name}")
+                   for o in load_abstraction(name).documented())
+    return out
 
 
 def _int(table: str, key: str, value: Any, lo: int, hi: int | None = None) -> int:
@@ -63,12 +176,6 @@ def _table(name: str, value: Any) -> dict[str, Any]:
         raise ConfigError(f"[{name}] must be a table of key = value pairs, got "
                           f"{type(value).__name__} {value!r}")
     return dict(value)
-
-
-MAX_PARTICLES = 100_000
-"""The largest ``max_particles`` a config accepts: every slot carries a statistics pytree."""
-MAX_SEED = 2**63 - 1
-"""The largest seed (JAX PRNG seeds are 64-bit integers)."""
 
 
 def _registered(table: str, key: str, value: Any, group: str) -> str:
@@ -110,7 +217,8 @@ class MergeConfig:
             replaces ``order`` in every abstraction that has one.
         model_options: the merge model's hyperparameters (its own noise prior and ``delta``;
             ``gamma`` and ``targets`` default to the segmentation's, since both regress the same
-            targets).
+            targets). Empty (the default): the merge model is the segmentation model, with the
+            same options.
         alignment_variance: variance of the isotropic Gaussians of the alignment bias, in the
             abstraction's scaled state space; None switches the bias off.
         wait_tolerance: a segment whose abstraction state moves less than this (max absolute
@@ -126,9 +234,7 @@ class MergeConfig:
     """
 
     order: int = 5
-    model_options: dict[str, Any] = dataclasses.field(
-        default_factory=lambda: {"delta": 1e-4, "sigma2_v": 500.0**2, "beta_v": 1e-6}
-    )
+    model_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     alignment_variance: float | None = None
     wait_tolerance: float = 1e-3
     excise_waits: bool = True
@@ -189,7 +295,9 @@ class CSTConfig:
         resample_to: M < N, the number of particles kept by resampling.
         model: entry-point name of the segment model.
         model_options: hyperparameters passed to the model plugin (for ``bayes_linear``:
-            ``delta``, ``gamma`` and the noise prior).
+            ``delta``, ``gamma`` and the noise prior). There is no default noise prior: give
+            one, or (``bayes_linear`` with ``gamma = 0``) let :meth:`resolved` estimate it from
+            the data.
         resampler: ``stratified_optimal`` (Fearnhead and Liu 2007) or ``systematic``.
         seed: the default PRNG seed of the online detector.
         reward_column: name of the reward column.
@@ -204,9 +312,7 @@ class CSTConfig:
     max_particles: int = 120
     resample_to: int = 60
     model: str = "bayes_linear"
-    model_options: dict[str, Any] = dataclasses.field(
-        default_factory=lambda: {"delta": 1e-4, "gamma": 1.0, "sigma2_v": 3600.0, "beta_v": 1e-6}
-    )
+    model_options: dict[str, Any] = dataclasses.field(default_factory=dict)
     resampler: str = "stratified_optimal"
     seed: int = 0
     reward_column: str = "reward"
@@ -231,7 +337,7 @@ class CSTConfig:
         if not isinstance(acts, list | tuple) or not all(isinstance(a, str) for a in acts):
             raise ConfigError(f"[columns] actions must be a list of column names, got {acts!r}")
         object.__setattr__(self, "action_columns", tuple(acts))
-        self.build_model()  # validates the model options now, not at first use
+        self._validate_model()  # the model options are checked now, not at first use
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -270,11 +376,9 @@ class CSTConfig:
         if cst:
             kw["model_options"] = cst
         cols = _table("columns", data.get("columns", {}))
-        bad = sorted(set(cols) - {"reward", "motor", "actions"})
+        bad = sorted(set(cols) - set(_COLUMN_KEYS))
         if bad:
-            raise ConfigError(
-                f"[columns] unknown key(s) {bad}; valid: ['actions', 'motor', 'reward']"
-            )
+            raise ConfigError(f"[columns] unknown key(s) {bad}; valid: {sorted(_COLUMN_KEYS)}")
         for key in ("reward", "motor"):
             if key in cols and not isinstance(cols[key], str):
                 raise ConfigError(f"[columns] {key} must be a column name, got {cols[key]!r}")
@@ -333,14 +437,110 @@ class CSTConfig:
         """The geometric changepoint probability 1/k."""
         return 1.0 / self.expected_length
 
-    def build_model(self):
-        """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance)."""
+    def _model_class(self, table: str):
         from cst_bayes.segment_model import load_model
 
         try:
-            return load_model(self.model).from_config(dict(self.model_options))
-        except (ConfigError, PluginError) as exc:
-            raise type(exc)(f"[cst] {exc} (engine keys: {list(_ENGINE_KEYS)})") from exc
+            return load_model(self.model)
+        except PluginError as exc:
+            raise PluginError(f"[{table}] {exc}") from exc
+
+    def _merge_options(self) -> dict[str, Any]:
+        """``[merge]``'s model options; none: the segmentation model's."""
+        opts = dict(self.merge_settings.model_options)
+        if not opts:
+            return dict(self.model_options)
+        for key in ("gamma", "targets"):  # the merge model regresses the same targets
+            if key in self.model_options and key not in opts:
+                opts[key] = self.model_options[key]
+        return opts
+
+    def _build(self, table: str, options: dict[str, Any], targets=None, validate=False):
+        cls = self._model_class(table)
+        try:
+            if validate:
+                options = cls.complete_options(options, None)
+            return cls.from_config(options)
+        except ConfigError as exc:
+            extra = (f" (engine keys: {list(_ENGINE_KEYS)})"
+                     if table == "cst" and "unknown key" in str(exc) else "")
+            raise ConfigError(f"[{table}] {exc}{extra}") from exc
+
+    def _validate_model(self) -> None:
+        self._build("cst", dict(self.model_options), validate=True)
+        if self.merge is not None and self.merge.model_options:
+            self._build("merge", self._merge_options(), validate=True)
+
+    def resolved(self, demos: Sequence[Any] | None = None, merge: bool = False) -> CSTConfig:
+        """This config with every setting that a run uses written out.
+
+        The model's defaults are filled in (:meth:`SegmentModel.complete_options
+        <cst_bayes.SegmentModel.complete_options>`), and options the model estimates from the
+        data (the ``bayes_linear`` noise prior when ``gamma = 0`` and the file gives none) are
+        estimated from ``demos``, pooled. With ``merge`` the ``[merge]`` table is written out
+        too, its defaults and the merge model's options included. Outputs record the resolved
+        config, so a run can be repeated from its output alone.
+
+        Args:
+            demos: the demonstrations of the run (:class:`~cst_bayes.Demonstration`), or None.
+            merge: also resolve ``[merge]`` (skill trees; segments with merge statistics).
+
+        Raises:
+            ConfigError: an option is needed that neither the config nor the data gives.
+
+        >>> import numpy as np, pandas as pd
+        >>> from cst_bayes import Demonstration
+        >>> c = CSTConfig(model_options={"gamma": 0.0},
+        ...               abstractions=({"name": "level", "columns": [], "basis": "constant"},))
+        >>> y = np.r_[0.0, 1.0, 0.0, 1.0, 0.0]
+        >>> opts = c.resolved([Demonstration(pd.DataFrame({"reward": y}))]).model_options
+        >>> sorted(opts), round(opts["sigma2_v"], 3), opts["beta_v"]
+        (['beta_v', 'delta', 'gamma', 'sigma2_v'], 1.099, 1.0)
+        """
+        cls = self._model_class("cst")
+        targets = None
+        if demos is None:
+            self._no_estimates(cls, "cst", dict(self.model_options))
+            if merge and self.merge_settings.model_options:
+                self._no_estimates(cls, "merge", self._merge_options())
+        else:
+            probe = self._build("cst", dict(self.model_options), validate=True)
+            targets = [np.asarray(probe.targets_of(d)) for d in demos]
+        try:
+            options = cls.complete_options(dict(self.model_options), targets)
+        except ConfigError as exc:
+            raise ConfigError(f"[cst] {exc}") from exc
+        self._build("cst", options)  # a data-driven value is validated like a given one
+        changes: dict[str, Any] = {"model_options": options}
+        if merge:
+            merge_table = self.merge_settings
+            if merge_table.model_options:
+                try:
+                    merge_opts = cls.complete_options(self._merge_options(), targets)
+                except ConfigError as exc:
+                    raise ConfigError(f"[merge] {exc}") from exc
+            else:
+                merge_opts = dict(options)
+            changes["merge"] = dataclasses.replace(merge_table, model_options=merge_opts)
+        return self.replace(**changes)
+
+    @staticmethod
+    def _no_estimates(cls, table: str, options: dict[str, Any]) -> None:
+        needed = cls.estimated_options(options)
+        if needed:
+            raise ConfigError(f"[{table}] {', '.join(needed)} not given: they are estimated from "
+                              "the demonstrations of a run, and none is at hand here; give "
+                              "them in the config (cst-bayes segment DEMO writes the estimate "
+                              "for one demonstration into its output's config)")
+
+    def build_model(self):
+        """The segmentation model (a :class:`~cst_bayes.SegmentModel` instance).
+
+        Raises:
+            ConfigError: the options are incomplete and only data can complete them (build it
+                from :meth:`resolved`).
+        """
+        return self._build("cst", dict(self.model_options))
 
     def build_library(self):
         """The :class:`~cst_bayes.AbstractionLibrary` of the ``[[abstraction]]`` tables."""
@@ -354,17 +554,9 @@ class CSTConfig:
         return self.merge if self.merge is not None else MergeConfig()
 
     def build_merge_model(self):
-        """The merge model: the same plugin with the ``[merge]`` hyperparameters."""
-        from cst_bayes.segment_model import load_model
-
-        opts = dict(self.merge_settings.model_options)
-        for key in ("gamma", "targets"):  # the merge model regresses the same targets
-            if key in self.model_options and key not in opts:
-                opts[key] = self.model_options[key]
-        try:
-            return load_model(self.model).from_config(opts)
-        except (ConfigError, PluginError) as exc:
-            raise type(exc)(f"[merge] {exc}") from exc
+        """The merge model: the same plugin with the ``[merge]`` hyperparameters (none given:
+        the segmentation model's)."""
+        return self._build("merge", self._merge_options())
 
     def build_merge_library(self):
         """The abstraction library with every ``order`` replaced by ``[merge] order``."""
@@ -377,8 +569,8 @@ class CSTConfig:
         return Demonstration.from_csv(path, reward=self.reward_column, motor=self.motor_column)
 
     def demonstration(self, frame, name: str = "demonstration"):
-        """Wrap a DataFrame with this config's reward and motor columns (a
-        :class:`~cst_bayes.Demonstration` is returned as it is).
+        """Wrap a DataFrame with this config's reward and motor columns, or read the file at a
+        path (a :class:`~cst_bayes.Demonstration` is returned as it is).
 
         Raises:
             DemonstrationError: ``frame`` is neither a DataFrame nor a Demonstration.
@@ -389,9 +581,11 @@ class CSTConfig:
 
         if isinstance(frame, Demonstration):
             return frame
+        if isinstance(frame, str | Path):
+            return self.load_demonstration(frame)
         if not isinstance(frame, pd.DataFrame):
-            raise DemonstrationError(f"{name}: expected a Demonstration or a pandas DataFrame, "
-                                     f"got {type(frame).__name__}")
+            raise DemonstrationError(f"{name}: expected a Demonstration, a pandas DataFrame or "
+                                     f"the path of a file, got {type(frame).__name__}")
         return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)
 
 

@@ -119,7 +119,7 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     >>> import jax.numpy as jnp, numpy as np
     >>> from cst_bayes.inference.data import SegmentationData
     >>> from cst_bayes.inference.result import decode
-    >>> from models.bayes_linear import BayesLinear
+    >>> from cst_bayes.models.bayes_linear import BayesLinear
     >>> y = jnp.array([0.1, -0.2, 0.0, 0.2, -0.1, 5.1, 4.9, 5.0, 5.2, 4.8])
     >>> data = SegmentationData(jnp.ones((10, 1, 1)), y, jnp.ones((10, 1), bool),
     ...                         jnp.zeros(10, bool), jnp.ones(10, bool), jnp.zeros(10))
@@ -133,7 +133,7 @@ def exact_map_segmentation(model, data: SegmentationData, p: float) -> MapSegmen
     # a length bucket: similar lengths share one compiled pass; the rows of the trailing
     # padding steps are never read (backtracking and ``final`` stop at T_valid). Only up to
     # BUCKET_MAX_STEPS: the pass is O(T^2), so beyond it the padding (up to 13% more work)
-    # costs more than the compilation it saves (about 1 s)
+    # costs more than the compilation it saves
     padded = pad_steps(data, bucket_length(T)) if T <= BUCKET_MAX_STEPS else data
     _, best_pos, best_model, final = viterbi_tables(model, padded, float(p))
     starts, models, num = _backtrack_jit(best_pos, best_model, T_valid)
