@@ -103,6 +103,15 @@ def test_your_data_forest_is_one_tree_rooted_at_the_table(your_data):
 
 
 @pytest.mark.slow
+def test_your_data_flat_merge_prior_merges_nothing(your_data):
+    ns, _, _ = your_data
+    config = ns["config"]
+    merge = cst_bayes.MergeConfig.from_dict({**config.merge.to_dict(), "beta_v": 1e-4})
+    forest = cst_bayes.build_tree(ns["demos"], config.replace(merge=merge))
+    assert (len(forest.trees), len(forest.nodes)) == (3, 6)
+
+
+@pytest.mark.slow
 def test_your_data_shelf_skill_initiates_acts_and_values_as_described(your_data):
     ns, _, forest = your_data
     demo = ns["demos"][0]
