@@ -60,10 +60,11 @@ def test_notebook_draws_inline_and_asserts_nothing(name):
 def test_notebook_carries_the_outputs_of_one_clean_run(name):
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     code = [c for c in nb.cells if c.cell_type == "code"]
-    assert [c.execution_count for c in code] == list(range(1, len(code) + 1))
+    rerun = f"store its outputs: .venv/bin/python notebooks/execute.py notebooks/{name}"
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1)), rerun
     outputs = [o for c in code for o in c.outputs]
-    assert not [o for o in outputs if o.output_type == "error"]
-    assert any("image/png" in o.get("data", {}) for o in outputs), "no figure stored"
+    assert not [o for o in outputs if o.output_type == "error"], rerun
+    assert any("image/png" in o.get("data", {}) for o in outputs), rerun
     assert nb.metadata.kernelspec.name == "python3"
 
 
