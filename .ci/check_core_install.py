@@ -19,15 +19,8 @@ import numpy as np
 import pandas as pd
 
 CLI = [sys.executable, "-m", "cst_bayes.cli"]
-CONFIG = """\
-[cst]
-gamma = 0.0
-
-[[abstraction]]
-name = "level"
-columns = []
-basis = "constant"
-"""
+CONFIG = {"cst": {"gamma": 0.0},
+          "abstraction": [{"name": "level", "columns": [], "basis": "constant"}]}
 
 
 def fail(message: str) -> None:
@@ -54,7 +47,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     signal = np.repeat([0.0, 3.0, -1.0], 200) + rng.normal(0.0, 1.0, 600)
     pd.DataFrame({"reward": signal}).to_csv(where / "signal.csv", index=False)
-    (where / "config.toml").write_text(CONFIG)
+    import tomli_w
+
+    (where / "config.toml").write_text(tomli_w.dumps(CONFIG))
 
     cli = run([*CLI, "segment", "signal.csv", "--config", "config.toml", "--out", "chain.json",
                "--plot", "chain.png"])

@@ -20,6 +20,7 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
+from _machine import best_of  # noqa: E402
 
 from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config  # noqa: E402
 
@@ -31,14 +32,6 @@ def prepared(T: int, seed: int):
     return CFG.build_library().prepare(CFG.demonstration(frame))
 
 
-def best_of(fn, repeats: int) -> float:
-    jax.block_until_ready(fn())  # compile
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def digest(res) -> list:

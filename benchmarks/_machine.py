@@ -23,3 +23,20 @@ def load_average() -> str:
     if not hasattr(os, "getloadavg"):
         return "?"
     return ", ".join(f"{x:.1f}" for x in os.getloadavg())
+
+
+def best_of(fn, repeats: int) -> float:
+    """The fastest of ``repeats`` timed calls of ``fn`` (a JAX computation, waited for), after
+    one untimed call that compiles it."""
+    import time
+
+    import jax
+    import numpy as np
+
+    jax.block_until_ready(fn())  # compile
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn())
+        best = min(best, time.perf_counter() - t0)
+    return best

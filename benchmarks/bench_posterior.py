@@ -17,9 +17,10 @@ import argparse
 import time
 
 import jax
-import numpy as np
 
 jax.config.update("jax_enable_x64", True)  # this script's choice; the library scopes its own
+
+from _machine import best_of  # noqa: E402
 
 from cst_bayes.domains.synthetic import piecewise_linear, piecewise_linear_config  # noqa: E402
 from cst_bayes.inference import exact  # noqa: E402
@@ -27,13 +28,7 @@ from cst_bayes.inference import posterior as P  # noqa: E402
 
 
 def _timed(fn, repeats: int) -> float:
-    jax.block_until_ready(fn())
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return best_of(fn, repeats)
 
 
 def main() -> None:

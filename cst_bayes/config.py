@@ -58,7 +58,7 @@ import tomli_w
 
 from cst_bayes import plugins
 from cst_bayes.errors import ConfigError, DemonstrationError, PluginError
-from cst_bayes.schema import REQUIRED, ConfigKey, Option
+from cst_bayes.schema import ConfigKey
 
 __all__ = ["ENGINE_KEYS", "CSTConfig", "ConfigKey", "MergeConfig", "as_config", "config_keys"]
 
@@ -68,70 +68,18 @@ MAX_SEED = 2**63 - 1
 """The largest seed (JAX PRNG seeds are 64-bit integers)."""
 
 
-def _key(table: str, *args: str) -> ConfigKey:
-    return ConfigKey.of(table, Option(*args), "engine")
+def _engine_keys() -> tuple[ConfigKey, ...]:
+    """The engine's keys, from the data file ``cst_bayes/data/engine_keys.toml``."""
+    text = (Path(__file__).parent / "data" / "engine_keys.toml").read_text()
+    limits = {"MAX_PARTICLES": f"{MAX_PARTICLES}", "MAX_SEED": f"{MAX_SEED}"}
+    return tuple(
+        ConfigKey(k["table"], k["name"], k["type"], k["default"],
+                  " ".join(k["description"].split()), k.get("valid", "").format(**limits),
+                  "engine")
+        for k in tomllib.loads(text)["key"])
 
 
-ENGINE_KEYS: tuple[ConfigKey, ...] = (
-    _key("cst", "expected_length", "float", "150",
-         "k, the expected segment length: changepoints are a geometric process with "
-         "probability p = 1/k per step (Section 3).", ">= 1"),
-    _key("cst", "max_particles", "integer", "120",
-         "N, the number of live particles (candidate last changepoints) that triggers "
-         "resampling in the online detector (Figure 4).", f"2 to {MAX_PARTICLES}"),
-    _key("cst", "resample_to", "integer", "60",
-         "M, the number of particles resampling keeps (Fearnhead and Liu 2007).",
-         ">= 1 and < max_particles"),
-    _key("cst", "model", "string", "bayes_linear",
-         "The segment model: an entry of the cst_bayes.models entry-point group. Its options "
-         "are further keys of [cst] (and of [merge], for the merge model).",
-         "an installed model (built in: bayes_linear, mniw)"),
-    _key("cst", "resampler", "string", "stratified_optimal",
-         "How the online detector resamples its particles: an entry of the "
-         "cst_bayes.resamplers group.",
-         "an installed resampler (built in: stratified_optimal, systematic)"),
-    _key("cst", "seed", "integer", "0",
-         "The default seed of the online detector (the command line's --seed replaces it).",
-         f"0 to {MAX_SEED}"),
-    _key("columns", "reward", "string", "reward",
-         "The column of per-step rewards; with gamma = 0 it is the signal that is segmented."),
-    _key("columns", "motor", "string", "none",
-         "The column of motor modes (integers or strings): a segment never spans a change of "
-         "motor mode, and an abstraction with a motor explains only its own mode's steps "
-         "(Section 6.1). None: no motor rule."),
-    _key("columns", "actions", "array of strings", "[]",
-         "The continuous action columns the skills' policies predict (skill trees only)."),
-    _key("abstraction", "name", "string", REQUIRED,
-         "The abstraction's name, as it appears in the output.", "non-empty, unique"),
-    _key("abstraction", "columns", "array of strings", REQUIRED,
-         "The state variables it reads, in order; may be empty for the constant basis.",
-         "columns of the demonstration, no duplicates"),
-    _key("abstraction", "basis", "string", REQUIRED,
-         "The basis: an entry of the cst_bayes.abstractions group. Its options are further "
-         "keys of the same table.",
-         "an installed abstraction (built in: fourier, polynomial, constant)"),
-    _key("abstraction", "motor", "string", "none",
-         "The motor mode this abstraction belongs to; none: it explains steps in any mode."),
-    _key("merge", "order", "integer", "5",
-         "The basis order of the merge statistics (Section 4; the paper uses 5th or 3rd order "
-         "Fourier); it replaces order in every abstraction that has one.", ">= 0"),
-    _key("merge", "alignment_variance", "float", "none (no alignment bias)",
-         "Variance of the isotropic Gaussians of the alignment bias (end of Section 4), in "
-         "the abstraction's scaled state space.", "> 0"),
-    _key("merge", "wait_tolerance", "float", "1e-3",
-         "A segment whose abstraction state moves less than this (largest absolute change of "
-         "any column, in the column's units) is a wait skill (footnote 7). With noisy sensing "
-         "set it above the noise's range.", ">= 0"),
-    _key("merge", "excise_waits", "boolean", "true",
-         "Remove wait skills before merging."),
-    _key("merge", "overlap", "string", "bounding_box",
-         "The boundary test between a skill and its candidate parent: an entry of the "
-         "cst_bayes.overlap_tests group.", "an installed test (built in: bounding_box, none)"),
-    _key("merge", "policy_order", "integer", "5",
-         "Fourier order of the skills' ridge-regression policies.", ">= 0"),
-    _key("merge", "policy_folds", "integer", "10",
-         "Cross-validation folds that choose the policies' ridge penalty.", ">= 2"),
-)
+ENGINE_KEYS: tuple[ConfigKey, ...] = _engine_keys()
 """Every key the engine itself reads, table by table; plugins declare the rest."""
 
 _ENGINE_KEYS = tuple(k.name for k in ENGINE_KEYS if k.table == "cst")
@@ -361,6 +309,23 @@ class CSTConfig:
         if merge is not None:
             fields["merge"] = MergeConfig.from_dict(dict(merge))
         return cls(**{**engine, **fields}, model_options=options)
+
+    @classmethod
+    def from_defaults(cls, settings: Mapping[str, Any], merge: Mapping[str, Any], *,
+                      overrides: Mapping[str, Any] | None = None,
+                      merge_overrides: Mapping[str, Any] | None = None,
+                      **fields: Any) -> CSTConfig:
+        """A config from a domain's own ``[cst]`` and ``[merge]`` tables, with overrides.
+
+        The built-in domains keep their settings as two flat tables and build their configs
+        with this (see :meth:`from_settings` for what the keys become).
+
+        >>> CSTConfig.from_defaults({"gamma": 0.0, "sigma2_v": 1.0, "beta_v": 1.0},
+        ...                         {"order": 3}, overrides={"sigma2_v": 2.0}).model_options
+        {'gamma': 0.0, 'sigma2_v': 2.0, 'beta_v': 1.0}
+        """
+        return cls.from_settings({**settings, **(overrides or {})},
+                                 merge={**merge, **(merge_overrides or {})}, **fields)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> CSTConfig:

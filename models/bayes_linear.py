@@ -45,7 +45,18 @@ from cst_bayes.priors import ESTIMATED_BETA_V, noise_prior, robust_noise_varianc
 from cst_bayes.schema import Option
 from cst_bayes.segment_model import SegmentModel, number_option
 
-__all__ = ["BayesLinear", "BayesLinearStats", "WeightPosterior"]
+__all__ = ["BayesLinear", "BayesLinearStats", "WeightPosterior", "ridge_residual"]
+
+
+def ridge_residual(phi: jnp.ndarray, targets: jnp.ndarray, delta: float):
+    """``log|Phi^T Phi + delta I|`` and the ridge residual ``Y^T Y - B^T (Phi^T Phi + delta
+    I)^-1 B`` (``B = Phi^T Y``), computed directly from the data: the reference the incremental
+    statistics are tested against. ``targets`` is ``(n,)`` (a scalar residual) or ``(n, d)``
+    (a ``(d, d)`` matrix)."""
+    M = phi.T @ phi + delta * jnp.eye(phi.shape[1])
+    B = phi.T @ targets
+    _, logdet = jnp.linalg.slogdet(M)
+    return logdet, targets.T @ targets - B.T @ jnp.linalg.solve(M, B)
 
 
 class BayesLinearStats(NamedTuple):
@@ -336,13 +347,8 @@ signal set gamma = 0, and the noise prior is estimated from the data
     def direct_log_evidence(self, phi: jnp.ndarray, targets: jnp.ndarray) -> jnp.ndarray:
         """Eq. 12 recomputed from data in O(n m^2 + m^3): features ``(n, m)``, targets ``(n,)``."""
         phi = jnp.asarray(phi, jnp.float64)
-        targets = jnp.asarray(targets, jnp.float64)
-        m = phi.shape[1]
-        M = phi.T @ phi + self.delta * jnp.eye(m)
-        bvec = phi.T @ targets
-        _, logdet = jnp.linalg.slogdet(M)
-        y = targets @ targets - bvec @ jnp.linalg.solve(M, bvec)
-        return self._log_evidence(m, logdet, y, phi.shape[0])
+        logdet, y = ridge_residual(phi, jnp.asarray(targets, jnp.float64), self.delta)
+        return self._log_evidence(phi.shape[1], logdet, y, phi.shape[0])
 
     def weight_posterior(self, stats: BayesLinearStats, n) -> WeightPosterior:
         """The conjugate posterior of ``(w, sigma^2)`` given one segment's statistics."""

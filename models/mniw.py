@@ -45,6 +45,7 @@ import jax.scipy.special as jsp
 import numpy as np
 
 from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.models.bayes_linear import ridge_residual
 from cst_bayes.runtime.precision import float64
 from cst_bayes.schema import REQUIRED, Option
 from cst_bayes.segment_model import SegmentModel, number_option
@@ -55,15 +56,10 @@ __all__ = ["MNIW", "MNIWStats", "MNIWPosterior"]
 class MNIWStats(NamedTuple):
     """Sufficient statistics of one segment (Figure 6 with vector targets).
 
-    Attributes:
-        A: ``(m, m)`` sum of Phi Phi^T.
-        P: ``(m, m)`` (A + lambda I)^-1, kept by rank-one updates.
-        logdet: log|A + lambda I|.
-        B: ``(m, d)`` sum of Phi_i Y_i^T, Y_i truncated at the current step.
-        z: ``(m,)`` the discounted trace of features.
-        tr1: sum of gamma^(2(t-i)).
-        tr2: ``(d,)`` sum of gamma^(t-i) Y_i.
-        S: ``(d, d)`` sum of Y_i Y_i^T.
+    The fields of :class:`~cst_bayes.models.bayes_linear.BayesLinearStats` (``A``, ``P``,
+    ``logdet``, ``z``, ``tr1``), with the target sums in matrix form: ``B`` ``(m, d)`` is the
+    sum of Phi_i Y_i^T (Y_i truncated at the current step), ``tr2`` ``(d,)`` the sum of
+    gamma^(t-i) Y_i, and ``S`` ``(d, d)`` the sum of Y_i Y_i^T.
     """
 
     A: jnp.ndarray
@@ -301,13 +297,8 @@ class MNIW(SegmentModel):
         """The matrix-t log density recomputed from features ``(n, m)`` and the (already
         discounted) targets ``(n, d)``, in O(n m^2 + m^3 + d^3)."""
         phi = jnp.asarray(phi, jnp.float64)
-        Y = jnp.asarray(targets, jnp.float64)
-        m = phi.shape[1]
-        M = phi.T @ phi + self.delta * jnp.eye(m)
-        B = phi.T @ Y
-        _, logdet = jnp.linalg.slogdet(M)
-        S = Y.T @ Y - B.T @ jnp.linalg.solve(M, B)
-        return self._log_evidence(m, logdet, 0.5 * (S + S.T), phi.shape[0])
+        logdet, S = ridge_residual(phi, jnp.asarray(targets, jnp.float64), self.delta)
+        return self._log_evidence(phi.shape[1], logdet, 0.5 * (S + S.T), phi.shape[0])
 
     def posterior(self, stats: MNIWStats, n) -> MNIWPosterior:
         """The conjugate posterior of ``(W, Sigma)`` given one segment's statistics."""

@@ -52,13 +52,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from cst_bayes.options.option import (
-    OptionSet,
-    add_negative,
-    can_initiate,
-    in_goal,
-    local_state,
-)
+from cst_bayes.options.option import OptionSet, add_negative, can_initiate, in_goal, local_state
 
 __all__ = ["Task", "AgentConfig", "Agent", "EpisodeResult", "make_agent",
            "episode", "episode_init", "episode_step", "episode_running", "episode_result",

@@ -104,3 +104,20 @@ def assert_close(prop: str, sizes: str, what: str, got: Any, want: Any, atol: fl
         fail(prop, sizes, f"{what}{where}: got {gi:.17g}, expected {wi:.17g}, |diff| = "
                           f"{err:.3g} > tolerance {tol:.3g} (atol {atol:g}, rtol {rtol:g})")
     return f"{what}: max |diff| {err:.2g} <= {tol:.2g}"
+
+
+def check_rejects_unknown_key(prop: str, sizes: str, build: Callable[[dict], Any],
+                              table: dict[str, Any]) -> str:
+    """``build(table + {unknown: 1})`` must raise a ConfigError that names the unknown key."""
+    from cst_bayes.errors import ConfigError
+
+    bad_key = "no_such_option"
+    try:
+        build({**table, bad_key: 1.0})
+    except ConfigError as exc:
+        if bad_key not in str(exc):
+            fail(prop, sizes, f"an unknown key gave ConfigError({str(exc)!r}), which does not "
+                              f"name {bad_key!r}")
+    else:
+        fail(prop, sizes, f"from_config accepted the unknown key {bad_key!r}")
+    return "unknown key rejected by name"

@@ -17,9 +17,15 @@ import numpy as np
 import pandas as pd
 import tomli_w
 
-from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.errors import DemonstrationError
 from cst_bayes.runtime.precision import float64
-from cst_bayes.testing._check import Check, CheckSkipped, assert_close, fail
+from cst_bayes.testing._check import (
+    Check,
+    CheckSkipped,
+    assert_close,
+    check_rejects_unknown_key,
+    fail,
+)
 
 __all__ = ["abstraction_checks", "T"]
 
@@ -189,16 +195,9 @@ def from_config_round_trip(abstraction, rng) -> str:
     states = _states(abstraction, rng)
     out = assert_close(prop, sizes, "features after the round trip",
                        _features(again, states), _features(abstraction, states), 0.0)
-    bad_key = "no_such_option"
-    try:
-        type(abstraction).from_config({**abstraction.config, bad_key: 1})
-    except ConfigError as exc:
-        if bad_key not in str(exc):
-            fail(prop, sizes, f"an unknown key gave ConfigError({str(exc)!r}), which does not "
-                              f"name {bad_key!r}")
-    else:
-        fail(prop, sizes, f"from_config accepted the unknown key {bad_key!r}")
-    return f"{sorted(abstraction.config)} through TOML; {out}; unknown key rejected by name"
+    rejected = check_rejects_unknown_key(prop, sizes, type(abstraction).from_config,
+                                         abstraction.config)
+    return f"{sorted(abstraction.config)} through TOML; {out}; {rejected}"
 
 
 @float64

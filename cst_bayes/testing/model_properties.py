@@ -39,9 +39,15 @@ import jax.numpy as jnp
 import numpy as np
 import tomli_w
 
-from cst_bayes.errors import ConfigError, CSTError
+from cst_bayes.errors import CSTError
 from cst_bayes.runtime.precision import float64
-from cst_bayes.testing._check import Check, CheckSkipped, assert_close, fail
+from cst_bayes.testing._check import (
+    Check,
+    CheckSkipped,
+    assert_close,
+    check_rejects_unknown_key,
+    fail,
+)
 
 __all__ = ["model_checks", "M", "N", "PAD"]
 
@@ -243,38 +249,39 @@ def zero_padding_invariance(model, rng) -> str:
 
 
 def _two_segments(model, rng, n_a=5, n_b=7):
+    """Two segments' features and rewards, and the sizes line of a failure message."""
     phi, reward = _data(model, rng, n=n_a + n_b)
-    return phi[:n_a], reward[:n_a], phi[n_a:], reward[n_a:]
-
-
-@float64
-def merge_matches_concatenation(model, rng) -> str:
-    prop = "merge_matches_concatenation"
-    pa, ra, pb, rb = _two_segments(model, rng)
-    n_a, n_b = len(pa), len(pb)
     sizes = _sizes(model, n=n_a + n_b, n_a=n_a, n_b=n_b)
-    merged = model.merge(_stats(model, pa, ra), _stats(model, pb, rb))
-    joined = _stats(model, np.concatenate([pa, pb]), _joined_rewards(model, ra, rb))
-    got, want = _ev(model, merged, n_a + n_b), _ev(model, joined, n_a + n_b)
-    out = assert_close(prop, sizes, "log_evidence(merge(a, b)) vs the stacked data", got, want,
-                       TOL_STATS, TOL_STATS)
+    return phi[:n_a], reward[:n_a], phi[n_a:], reward[n_a:], sizes
+
+
+def _compared(prop, sizes, what, got, want) -> str:
+    out = assert_close(prop, sizes, what, got, want, TOL_STATS, TOL_STATS)
     return f"{out} ({got:.6g} vs {want:.6g})"
 
 
 @float64
+def merge_matches_concatenation(model, rng) -> str:
+    pa, ra, pb, rb, sizes = _two_segments(model, rng)
+    n = len(pa) + len(pb)
+    merged = model.merge(_stats(model, pa, ra), _stats(model, pb, rb))
+    joined = _stats(model, np.concatenate([pa, pb]), _joined_rewards(model, ra, rb))
+    return _compared("merge_matches_concatenation", sizes,
+                     "log_evidence(merge(a, b)) vs the stacked data", _ev(model, merged, n),
+                     _ev(model, joined, n))
+
+
+@float64
 def separate_matches_block_basis(model, rng) -> str:
-    prop = "separate_matches_block_basis"
-    pa, ra, pb, rb = _two_segments(model, rng)
+    pa, ra, pb, rb, sizes = _two_segments(model, rng)
     n_a, n_b = len(pa), len(pb)
-    sizes = _sizes(model, n=n_a + n_b, n_a=n_a, n_b=n_b)
     got = float(model.log_evidence_separate(_stats(model, pa, ra), _stats(model, pb, rb),
                                             jnp.asarray(n_a), jnp.asarray(n_b)))
     block = np.zeros((n_a + n_b, 2 * M))
     block[:n_a, :M], block[n_a:, M:] = pa, pb
     want = _ev(model, _stats(model, block, _joined_rewards(model, ra, rb)), n_a + n_b)
-    out = assert_close(prop, sizes, "log_evidence_separate vs Eq. 12 on diag(Phi_a, Phi_b)",
-                       got, want, TOL_STATS, TOL_STATS)
-    return f"{out} ({got:.6g} vs {want:.6g})"
+    return _compared("separate_matches_block_basis", sizes,
+                     "log_evidence_separate vs Eq. 12 on diag(Phi_a, Phi_b)", got, want)
 
 
 @float64
@@ -283,13 +290,12 @@ def separate_is_sum(model, rng) -> str:
     if not getattr(model, "separate_is_sum", False):
         raise CheckSkipped(f"{prop}: the model does not declare separate_is_sum = True (its "
                            "segments share a parameter, e.g. the noise variance)")
-    pa, ra, pb, rb = _two_segments(model, rng)
+    pa, ra, pb, rb, sizes = _two_segments(model, rng)
     a, b = _stats(model, pa, ra), _stats(model, pb, rb)
     got = float(model.log_evidence_separate(a, b, len(pa), len(pb)))
     want = _ev(model, a, len(pa)) + _ev(model, b, len(pb))
-    return assert_close(prop, _sizes(model, n=len(pa) + len(pb)),
-                        "log_evidence_separate vs the sum of the two", got, want, TOL_STATS,
-                        TOL_STATS)
+    return assert_close(prop, sizes, "log_evidence_separate vs the sum of the two", got, want,
+                        TOL_STATS, TOL_STATS)
 
 
 @functools.cache
@@ -440,16 +446,8 @@ def from_config_round_trip(model, rng) -> str:
     out = assert_close(prop, sizes, "log_evidence after the round trip",
                        _ev(again, _stats(again, phi, reward), N),
                        _ev(model, _stats(model, phi, reward), N), 0.0)
-    bad_key = "no_such_option"
-    try:
-        cls.from_config({**table, bad_key: 1.0})
-    except ConfigError as exc:
-        if bad_key not in str(exc):
-            fail(prop, sizes, f"an unknown key gave ConfigError({str(exc)!r}), which does not "
-                              f"name {bad_key!r}")
-    else:
-        fail(prop, sizes, f"from_config accepted the unknown key {bad_key!r}")
-    return f"{sorted(table)} through TOML; {out}; unknown key rejected by name"
+    rejected = check_rejects_unknown_key(prop, sizes, cls.from_config, table)
+    return f"{sorted(table)} through TOML; {out}; {rejected}"
 
 
 _TOL_TEXT = {

@@ -92,8 +92,7 @@ def corridor_config(seed: int = 0, merge: Mapping[str, Any] | None = None,
         merge: overrides of :data:`MERGE`.
         **settings: overrides of :data:`SEGMENTATION` (``expected_length``, ``sigma2_v``, ...).
     """
-    return CSTConfig.from_settings(
-        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
-        reward_column="reward",
+    return CSTConfig.from_defaults(
+        SEGMENTATION, MERGE, overrides=settings, merge_overrides=merge, seed=seed,
         motor_column="motor_mode", action_columns=tuple(ACTION_COLUMNS),
         abstractions=tuple(abstraction_tables(1)))

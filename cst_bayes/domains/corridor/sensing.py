@@ -46,7 +46,7 @@ from cst_bayes.domains.corridor.world import COLOURS, DOOR_LINK, MARKERS, door_m
 from cst_bayes.domains.red_room.client import Client
 from cst_bayes.domains.red_room.robot import CAMERA, Robot
 from cst_bayes.domains.red_room.room import ROOM_GROUP
-from cst_bayes.domains.red_room.sensing import wrap
+from cst_bayes.domains.red_room.sensing import feature_dict, wrap
 
 __all__ = ["FOV", "MAX_RANGE", "SIGMA_DIST", "SIGMA_ANGLE", "SIGMA_HAND", "FILTER_GAIN",
            "feature_columns", "FEATURE_COLUMNS", "CorridorSensor", "marker_pose"]
@@ -250,9 +250,4 @@ class CorridorSensor:
 
     def features(self) -> dict[str, float]:
         """The current sensed features as a column -> value dict."""
-        out: dict[str, float] = {}
-        for colour in COLOURS:
-            for col, val in zip(feature_columns(colour), self.values[colour], strict=True):
-                out[col] = float(val)
-            out[f"{colour}_visible"] = 1.0 if self.visible[colour] else 0.0
-        return out
+        return feature_dict(COLOURS, feature_columns, self.values, self.visible)

@@ -79,8 +79,7 @@ def pinball_config(seed: int = 0, merge: dict[str, Any] | None = None,
         merge: overrides of :data:`MERGE`.
         **settings: overrides of :data:`SEGMENTATION`.
     """
-    return CSTConfig.from_settings(
-        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
-        reward_column="reward",
-        abstractions=({"name": "ball", "columns": ["x", "y", "xdot", "ydot"],
-                       "basis": "fourier", "order": 1, "ranges": RANGES},))
+    ball = {"name": "ball", "columns": ["x", "y", "xdot", "ydot"], "basis": "fourier",
+            "order": 1, "ranges": RANGES}
+    return CSTConfig.from_defaults(SEGMENTATION, MERGE, overrides=settings,
+                                   merge_overrides=merge, seed=seed, abstractions=(ball,))

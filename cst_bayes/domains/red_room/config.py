@@ -121,7 +121,6 @@ def red_room_config(seed: int = 0, merge: Mapping[str, Any] | None = None,
         hand: per-object hand ranges (default :func:`hand_ranges`).
         **settings: overrides of :data:`SEGMENTATION` (``expected_length``, ``delta``, ...).
     """
-    return CSTConfig.from_settings(
-        {**SEGMENTATION, **settings}, merge={**MERGE, **(merge or {})}, seed=seed,
-        reward_column="reward",
+    return CSTConfig.from_defaults(
+        SEGMENTATION, MERGE, overrides=settings, merge_overrides=merge, seed=seed,
         motor_column="motor_mode", abstractions=tuple(abstraction_tables(1, torso, hand)))

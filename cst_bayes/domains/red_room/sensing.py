@@ -51,6 +51,16 @@ PERIPHERAL = 3.0
 RAY_STANDOFF = 0.03
 
 
+def feature_dict(names, columns_of, values, visible) -> dict[str, float]:
+    """Sensed features as a column -> value dict: each name's feature columns (``columns_of``)
+    with its ``values``, then ``NAME_visible`` (1.0 or 0.0)."""
+    out: dict[str, float] = {}
+    for name in names:
+        out.update(zip(columns_of(name), map(float, values[name]), strict=True))
+        out[f"{name}_visible"] = 1.0 if visible[name] else 0.0
+    return out
+
+
 def wrap(a: float | np.ndarray) -> float | np.ndarray:
     """Wrap angles to [-pi, pi)."""
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
@@ -179,10 +189,5 @@ class Sensor:
 
     def features(self) -> dict[str, float]:
         """The current sensed features as a column -> value dict."""
-        out: dict[str, float] = {}
-        for o in OBJECTS:
-            for col, val in zip(feature_columns(o), self.values[o], strict=True):
-                out[col] = float(val)
-            out[f"{o}_visible"] = 1.0 if self.visible[o] else 0.0
-        return out
+        return feature_dict(OBJECTS, feature_columns, self.values, self.visible)
 
