@@ -371,10 +371,11 @@ class CSTConfig:
         return self.build_library().with_options(order=self.merge_settings.order)
 
     def load_demonstration(self, path: str | Path):
-        """Read a CSV demonstration with this config's reward and motor columns."""
+        """Read a demonstration file (CSV, or Parquet by its suffix) with this config's reward
+        and motor columns (:meth:`~cst_bayes.Demonstration.read`)."""
         from cst_bayes.demonstration import Demonstration
 
-        return Demonstration.from_csv(path, reward=self.reward_column, motor=self.motor_column)
+        return Demonstration.read(path, reward=self.reward_column, motor=self.motor_column)
 
     def demonstration(self, frame, name: str = "demonstration"):
         """Wrap a DataFrame with this config's reward and motor columns (a

@@ -198,7 +198,7 @@ def test_one_worker_cli_equals_one_by_one(inputs, reference, tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "cst_bayes.cli", "segment-many", str(inputs / "demos" / "*.csv"),
          str(inputs / "demos" / "p5.parquet"), "--config", str(inputs / "cfg.toml"),
-         "--out-dir", str(out), "--workers", "1", "--batch-size", "5"],
+         "--out", str(out), "--jobs", "1", "--batch-size", "5"],
         capture_output=True, text=True, timeout=600, env=ENV)
     assert run.returncode == 1, run.stderr  # some demonstrations failed
     assert "dashboard http://127.0.0.1:" in run.stderr
@@ -216,7 +216,7 @@ def test_killed_cli_leaves_complete_files_and_resume_does_only_the_rest(inputs, 
     out = tmp_path / "out"
     good = [str(inputs / "demos" / f"{n}.csv") for n in LENGTHS]
     cmd = [sys.executable, "-m", "cst_bayes.cli", "segment-many", *good, "--config",
-           str(inputs / "cfg.toml"), "--out-dir", str(out), "--workers", "1", "--batch-size",
+           str(inputs / "cfg.toml"), "--out", str(out), "--jobs", "1", "--batch-size",
            "1", "--quiet"]
     proc = subprocess.Popen(cmd, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -240,14 +240,14 @@ def test_killed_cli_leaves_complete_files_and_resume_does_only_the_rest(inputs, 
     other.write_text(CONFIG.replace(max_particles=31).to_toml())
     for extra, needle in (([], "not empty"), (["--resume", "--seed", "1"], "seed: 0 there"),
                           (["--resume", "--config", str(other)], "max_particles")):
-        argv = ["segment-many", *good, "--config", str(inputs / "cfg.toml"), "--out-dir",
+        argv = ["segment-many", *good, "--config", str(inputs / "cfg.toml"), "--out",
                 str(out), "--quiet", *extra]
         err = _stderr_of(argv)
         assert err[0] == 2 and needle in err[1], err
     manifest = json.loads((out / "manifest.json").read_text())
     manifest["versions"]["jax"] = "0.0.1"
     (out / "manifest.json").write_text(json.dumps(manifest))
-    err = _stderr_of(["segment-many", *good, "--config", str(inputs / "cfg.toml"), "--out-dir",
+    err = _stderr_of(["segment-many", *good, "--config", str(inputs / "cfg.toml"), "--out",
                       str(out), "--resume", "--quiet"])
     assert err[0] == 2 and "versions.jax: '0.0.1' there" in err[1]
     manifest["versions"] = dist_api.make_manifest({}, "", 0, "", [], [], False)["versions"]
@@ -353,7 +353,7 @@ def test_cli_on_an_existing_scheduler_starts_no_cluster(inputs, reference, tmp_p
         run = subprocess.run(
             [sys.executable, "-m", "cst_bayes.cli", "segment-many",
              *[str(inputs / "demos" / f"{n}.csv") for n in names], "--config",
-             str(inputs / "cfg.toml"), "--out-dir", str(tmp_path / "out"), "--scheduler",
+             str(inputs / "cfg.toml"), "--out", str(tmp_path / "out"), "--scheduler",
              address, "--batch-size", "1"],
             capture_output=True, text=True, timeout=600, env=ENV)
     finally:
@@ -364,6 +364,6 @@ def test_cli_on_an_existing_scheduler_starts_no_cluster(inputs, reference, tmp_p
     assert "local Dask cluster" not in run.stderr
     assert _outputs(tmp_path / "out") == {n: reference[n] for n in names}
     bad = _stderr_of(["segment-many", str(inputs / "demos" / "a0.csv"), "--config",
-                      str(inputs / "cfg.toml"), "--out-dir", str(tmp_path / "out2"),
+                      str(inputs / "cfg.toml"), "--out", str(tmp_path / "out2"),
                       "--scheduler", address, "--connect-timeout", "2s", "--quiet"])
     assert bad[0] == 2 and "cannot reach the Dask scheduler" in bad[1], bad

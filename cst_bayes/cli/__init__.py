@@ -2,10 +2,17 @@
 
 Usage::
 
-    cst-bayes segment DEMO.csv --config CFG.toml [--method online|exact] [--out OUT.json] ...
-    cst-bayes tree DEMO.csv [DEMO.csv ...] --config CFG.toml --out TREE.json ...
+    cst-bayes segment DEMO --config CFG.toml [--method online|exact] [--out OUT.json|-] ...
+    cst-bayes tree DEMO [DEMO ...] --config CFG.toml --out TREE.json|- ...
+    cst-bayes segment-many DEMO... --config CFG.toml --out DIR [--jobs N] ...
     cst-bayes red-room [--seed S] [--demos N] [--out DIR] ...
     cst-bayes [--cache-dir DIR | --no-cache] COMMAND ...
+    cst-bayes --version
+
+Every subcommand speaks one vocabulary (:mod:`.options`): ``--out`` is the output (a file for
+one-document commands, ``-`` meaning stdout; a directory for the others), ``--jobs N`` the
+number of processes, ``--seed`` and ``--quiet`` wherever they apply; progress and notes go to
+stderr, the result or the final summary to stdout. Every ``--help`` ends with examples.
 
 Compiled code is kept in JAX's persistent compilation cache
 (:mod:`cst_bayes.runtime.compile_cache`):
@@ -18,14 +25,17 @@ register exactly as a third-party package's command would. Registering must be c
 heavy imports (the simulator, matplotlib) belong inside the handler. A banner a C extension
 prints on import is kept off stdout anyway, so JSON written there stays clean.
 
-Bad input exits with status 2 and one line on stderr (:mod:`.guard`); outputs are written
-atomically, all or nothing (:mod:`cst_bayes.output`). ``python -m cst_bayes.cli.demo`` is the
-``./run demo`` entry (:mod:`.demo`).
+Bad input exits with status 2 and one line on stderr (:mod:`.guard`), nothing written;
+outputs are written atomically (:mod:`cst_bayes.output`). Status 1 means part of the work was
+kept: a figure failed after its result was written (:mod:`.files`), some demonstrations of
+``segment-many`` failed, a plugin failed a ``check-plugin`` property.
+``python -m cst_bayes.cli.demo`` is the ``./run demo`` entry (:mod:`.demo`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -69,11 +79,34 @@ def _registrars() -> list[Callable]:
     return out
 
 
+EXAMPLES = [
+    ("segment a demonstration; the chain as JSON on stdout",
+     "cst-bayes segment notebooks/data/nile.csv --config notebooks/data/nile.toml"),
+    ("merge two demonstrations into skill trees",
+     "cst-bayes tree notebooks/data/pinball_demo0.csv notebooks/data/pinball_demo1.csv "
+     "--config notebooks/data/pinball.toml --out tree.json"),
+    ("a subcommand's options and examples", "cst-bayes tree --help"),
+]
+
+
+def version() -> str:
+    """``cst-bayes X.Y.Z``: the installed package's version (``cst_bayes.__version__``)."""
+    # looked up by name: the CLI, like every module, never imports the package facade itself
+    return f"{PROG} {importlib.import_module('cst_bayes').__version__}"
+
+
 def build_parser() -> ArgumentParser:
     """The ``cst-bayes`` parser with every installed subcommand registered."""
+    import argparse
+
+    from cst_bayes.cli.options import examples_epilog
+
     parser = ArgumentParser(prog=PROG, description="Constructing Skill Trees (Konidaris et al. "
                                                    "2012): segment demonstrations into skill "
-                                                   "chains and trees.")
+                                                   "chains and trees.",
+                            epilog=examples_epilog(EXAMPLES),
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=version())
     cache = parser.add_mutually_exclusive_group()
     cache.add_argument("--cache-dir", metavar="DIR",
                        help="JAX's persistent compilation cache (default: $CST_BAYES_CACHE_DIR, "
@@ -101,6 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    for note in getattr(args, "deprecated_options", []):
+        print(f"{PROG}: note: {note}", file=sys.stderr)
     from cst_bayes.runtime import compile_cache
 
     compile_cache.configure(False if args.no_cache else args.cache_dir)

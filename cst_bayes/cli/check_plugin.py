@@ -4,8 +4,14 @@ The plugin is found by name in the ``cst_bayes.models`` or ``cst_bayes.abstracti
 entry-point group (``--kind`` picks one when both have the name) and built with
 ``from_config`` from its class's ``example_config`` (an abstraction's whole table, ``name`` and
 ``columns`` included), with each ``--option KEY=VALUE`` (a TOML value) replacing one key.
-One line per property is printed (``PASS``/``FAIL``/``SKIP``, the numbers compared); the exit
-status is 1 if any property failed, 2 on bad input (an unknown plugin, a bad option).
+One line per property is printed (``PASS``/``FAIL``/``SKIP``, the numbers compared), then the
+counts; with ``--quiet`` only the ``FAIL`` lines. The exit status is 1 if any property failed, 2
+on bad input (an unknown plugin, a bad option).
+
+Usage::
+
+    cst-bayes check-plugin NAME [--kind model|abstraction] [--option KEY=VALUE ...] [--seed S]
+                           [--quiet]
 """
 
 from __future__ import annotations
@@ -14,9 +20,17 @@ import argparse
 import tomllib
 
 from cst_bayes import plugins
+from cst_bayes.cli.guard import EXIT_PARTIAL
+from cst_bayes.cli.options import add_command, add_quiet, add_seed
 from cst_bayes.errors import ConfigError, PluginError
 
 __all__ = ["register"]
+
+EXAMPLES = [
+    ("check a built-in abstraction plugin", "cst-bayes check-plugin fourier"),
+    ("a model, with one option of its example config replaced, printing only failures",
+     "cst-bayes check-plugin bayes_linear --kind model --option delta=0.01 --quiet"),
+]
 
 KINDS = {"model": plugins.MODELS, "abstraction": plugins.ABSTRACTIONS}
 
@@ -64,28 +78,35 @@ def _check_plugin(args: argparse.Namespace) -> int:
     kind = _resolve(args.name, args.kind)
     plugin = _build(args.name, kind, args.option or [])
     results = run_checks(plugin, rng=args.seed)
+    failed = [r.name for r in results if r.status == "fail"]
+    if args.quiet:
+        for r in results:
+            if r.status == "fail":
+                print(r.line())
+        return EXIT_PARTIAL if failed else 0
     print(f"{kind} plugin {args.name!r}: {plugin!r}")
     for r in results:
         print(r.line())
-    failed = [r.name for r in results if r.status == "fail"]
     counts = {s: sum(r.status == s for r in results) for s in ("pass", "fail", "skip")}
     print(f"{counts['pass']} passed, {counts['fail']} failed, {counts['skip']} skipped"
           + (f": {failed}" if failed else ""))
-    return 1 if failed else 0
+    return EXIT_PARTIAL if failed else 0
 
 
 def register(subparsers) -> None:
     """Add the ``check-plugin`` subcommand (the ``cst_bayes.commands`` entry)."""
-    p = subparsers.add_parser(
-        "check-plugin", help="run the conformance kit (cst_bayes.testing) on a plugin",
+    p = add_command(
+        subparsers, "check-plugin", help="run the conformance kit (cst_bayes.testing) on a plugin",
         description="Check that an installed segment-model or abstraction plugin honours the "
                     "contract the engine relies on: one line per property, exit status 1 if "
-                    "any fails.")
+                    "any fails, 2 on bad input.",
+        examples=EXAMPLES)
     p.add_argument("name", help="the plugin's entry-point name (e.g. bayes_linear, fourier)")
     p.add_argument("--kind", choices=sorted(KINDS), help="model or abstraction (default: "
                    "whichever group has the name)")
     p.add_argument("--option", action="append", metavar="KEY=VALUE",
                    help="replace one key of the plugin's example_config (a TOML value); "
                         "repeatable")
-    p.add_argument("--seed", type=int, default=0, help="seed of the kit's random data")
+    add_seed(p, "seed of the kit's random data (default 0)", default=0)
+    add_quiet(p, "print only the failed properties")
     p.set_defaults(func=_check_plugin)

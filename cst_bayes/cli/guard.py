@@ -16,34 +16,49 @@ from collections.abc import Callable
 
 from cst_bayes.errors import CSTError, one_line
 
-__all__ = ["EXIT_BAD_INPUT", "PROG", "ArgumentParser", "add_detector_options", "one_line",
-           "run_guarded"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_PARTIAL", "PROG", "ArgumentParser", "one_line",
+           "run_guarded", "run_robot_experiment", "stderr_say"]
 
 PROG = "cst-bayes"
 EXIT_BAD_INPUT = 2
+"""Bad input: one line on stderr, nothing written."""
+EXIT_PARTIAL = 1
+"""Part of the work failed and the rest was kept: a figure after its result was written, some
+demonstrations of ``segment-many``, a plugin property that ``check-plugin`` found broken."""
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors are one line on stderr, exit status 2."""
+    """An ArgumentParser whose usage errors are one line on stderr, exit status 2, and which
+    accepts renamed options under their old names.
+
+    ``renamed`` maps an old option (``--out-dir``) to its new name (``--out``); the old name is
+    rewritten before parsing, so it is hidden from ``--help`` and honours ``required``, and a
+    deprecation note for each use is collected in the namespace's ``deprecated_options`` (the
+    command prints them on stderr). Keeping the old names for a while lets scripts written
+    against them run on, and tells their authors what to change.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.renamed: dict[str, str] = {}
 
     def error(self, message: str):  # noqa: D401 - argparse's signature
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
 
-
-def add_detector_options(parser: argparse.ArgumentParser) -> None:
-    """The options every segmenting subcommand shares: ``--config``, ``--method``, ``--seed``,
-    ``--plot`` and ``--quiet``."""
-    parser.add_argument("--config", required=True, metavar="CFG.toml",
-                        help="the TOML configuration")
-    parser.add_argument("--method", choices=("online", "exact"), default="online",
-                        help="online particle filter (Figure 4, default) or exact offline "
-                             "Viterbi")
-    parser.add_argument("--seed", type=int,
-                        help="seed of the online detector (default: [cst] seed)")
-    parser.add_argument("--plot", metavar="OUT.png",
-                        help="also write the figure (.png, .pdf, .svg)")
-    parser.add_argument("--quiet", action="store_true",
-                        help="no progress bar and no summary on success")
+    def parse_known_args(self, args=None, namespace=None):
+        args = list(sys.argv[1:] if args is None else args)
+        notes = []
+        for i, arg in enumerate(args):
+            if arg == "--":
+                break
+            old, eq, value = arg.partition("=")
+            if old in self.renamed:
+                new = self.renamed[old]
+                args[i] = new + eq + value
+                notes.append(f"{old} is deprecated and will be removed: use {new}")
+        namespace, extra = super().parse_known_args(args, namespace)
+        namespace.deprecated_options = getattr(namespace, "deprecated_options", []) + notes
+        return namespace, extra
 
 
 def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse.Namespace,
@@ -79,42 +94,20 @@ def run_guarded(func: Callable[[argparse.Namespace], int | None], args: argparse
     return 0 if code is None else int(code)
 
 
-def add_robot_experiment_options(parser: argparse.ArgumentParser, *, demos: int, demos_help: str,
-                                 seed_help: str, replay_trials: int, replay_help: str,
-                                 render_help: str) -> None:
-    """The options every simulated-robot experiment command shares (``red-room``, ``corridor``).
-
-    ``--demos``, ``--seed``, ``--out``, ``--replay-trials``, ``--render`` and ``--quiet``; the
-    defaults and help texts are the command's own.
-    """
-    parser.add_argument("--demos", type=int, default=demos, help=demos_help)
-    parser.add_argument("--seed", type=int, default=0, help=seed_help)
-    parser.add_argument("--out", default="out", help="output directory (default out/)")
-    parser.add_argument("--replay-trials", type=int, default=replay_trials, help=replay_help)
-    parser.add_argument("--render", action="store_true", help=render_help)
-    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
-
-
-def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace, **extra) -> dict:
-    """Check the options of :func:`add_robot_experiment_options` and call the domain's ``run``
-    (``extra``: the command's own keyword arguments, passed through).
-
-    Raises:
-        ConfigError: ``--demos < 1``, ``--seed < 0`` or ``--replay-trials < 0``, naming the
-            option.
-    """
-    from cst_bayes.errors import ConfigError
-
-    if args.demos < 1:
-        raise ConfigError(f"--demos must be >= 1, got {args.demos}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-    if args.replay_trials < 0:
-        raise ConfigError(f"--replay-trials must be >= 0 (0 skips the replay), "
-                          f"got {args.replay_trials}")
+def stderr_say(quiet: bool) -> Callable[[str], None] | None:
+    """A progress callback printing each message as a line on stderr; None when ``quiet``."""
+    if quiet:
+        return None
 
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
+    return say
+
+
+def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace, **extra) -> dict:
+    """Call the domain's ``run`` with the options of
+    :func:`~cst_bayes.cli.options.add_robot_experiment_options` (``extra``: the command's own
+    keyword arguments, passed through); progress goes to stderr unless ``--quiet``."""
     return run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
-               progress=None if args.quiet else say, replay_trials=args.replay_trials, **extra)
+               progress=stderr_say(args.quiet), replay_trials=args.replay_trials, **extra)

@@ -1,7 +1,16 @@
 """``cst-bayes pinball trees|record|learn|combine``: the Pinball experiment (Section 5), human
 play.
 
-Registering imports nothing heavy: JAX, matplotlib and the domain load when a subcommand runs.
+Usage::
+
+    cst-bayes pinball trees [--pairs P] [--seed S] [--out DIR] [--quiet]
+    cst-bayes pinball record --out PLAY.csv [--map MAP] [--start I] [--rate R] [--quiet]
+    cst-bayes pinball learn [--runs R] [--episodes E] [--agents A,B] [--jobs 1|2] [--paper]
+                            [--only-runs A-B] [--trees DIR] [--seed S] [--out DIR] [--quiet] ...
+    cst-bayes pinball combine PART... --out DIR [--partial] [--quiet]
+
+Progress goes to stderr, the final summary to stdout. Registering imports nothing heavy: JAX,
+matplotlib and the domain load when a subcommand runs.
 """
 
 from __future__ import annotations
@@ -9,21 +18,44 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cst_bayes.cli.guard import stderr_say
+from cst_bayes.cli.options import (
+    add_command,
+    add_jobs,
+    add_out_dir,
+    add_quiet,
+    add_seed,
+    int_in,
+)
+
+TREES_EXAMPLES = [
+    ("the paper's five expert pairs, their skill trees and Figures 8-10",
+     "cst-bayes pinball trees --out out/pinball"),
+    ("one pair only, quickly", "cst-bayes pinball trees --pairs 1 --out out/pinball-1"),
+]
+RECORD_EXAMPLES = [
+    ("play the paper's map from its first start state and save the play",
+     "cst-bayes pinball record --out play.csv"),
+    ("from the second start state, slower",
+     "cst-bayes pinball record --start 1 --rate 10 --out play1.csv"),
+]
+LEARN_EXAMPLES = [
+    ("the small setting (10 runs x 60 episodes), on the trees of `pinball trees`",
+     "cst-bayes pinball learn --trees out/pinball --out out/pinball-learn"),
+    ("the paper's experiment in two parts, joined by `pinball combine`",
+     "cst-bayes pinball learn --paper --trees out/pinball --only-runs 0-49 --out out/part0"),
+    ("", "cst-bayes pinball learn --paper --trees out/pinball --only-runs 50-99 --out out/part1"),
+]
+COMBINE_EXAMPLES = [
+    ("join the two parts of `pinball learn --only-runs` into one experiment",
+     "cst-bayes pinball combine out/part0 out/part1 --out out/pinball-paper"),
+]
+
 
 def _trees(args: argparse.Namespace) -> int:
     from cst_bayes.domains.pinball.experiment import run
-    from cst_bayes.errors import ConfigError
 
-    if args.pairs < 1:
-        raise ConfigError(f"--pairs must be >= 1, got {args.pairs}")
-    if args.seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-
-    def say(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    summary = run(args.out, pairs=args.pairs, seed=args.seed,
-                  progress=None if args.quiet else say)
+    summary = run(args.out, pairs=args.pairs, seed=args.seed, progress=stderr_say(args.quiet))
     if not args.quiet:
         print(f"{args.pairs} pair(s): {summary['merged_with_bias']} merged with the alignment "
               f"bias, {summary['merged_without_bias']} without (paper: 5 and 3 of 5); "
@@ -32,14 +64,17 @@ def _trees(args: argparse.Namespace) -> int:
 
 
 def _record(args: argparse.Namespace) -> int:
-    from cst_bayes.domains.pinball.record import record
+    from cst_bayes.errors import ConfigError
+    from cst_bayes.output import check_output_path
 
     if args.rate <= 0:
-        from cst_bayes.errors import ConfigError
-
         raise ConfigError(f"--rate must be > 0 steps per second, got {args.rate}")
-    frame = record(args.map, args.out, start=args.start, rate=args.rate)
-    print(f"{len(frame)} steps, return {frame['reward'].sum():.0f}; written to {args.out}")
+    out = check_output_path(args.out, (".csv",))  # before the play, not after it
+    from cst_bayes.domains.pinball.record import record
+
+    frame = record(args.map, out, start=args.start, rate=args.rate)
+    if not args.quiet:
+        print(f"{len(frame)} steps, return {frame['reward'].sum():.0f}; written to {out}")
     return 0
 
 
@@ -79,13 +114,10 @@ def _learn(args: argparse.Namespace) -> int:
         if e == n:
             bar.close()  # type: ignore[attr-defined]
 
-    def say(msg: str) -> None:
-        if not args.quiet:
-            print(msg, file=sys.stderr, flush=True)
-
     summary = run(args.out, runs=args.runs, episodes=args.episodes, agents=agents,
                   seed=args.seed, trees=args.trees, pairs=args.pairs, max_steps=args.max_steps,
-                  pretrain=args.pretrain, progress=progress, say=say, jobs=args.jobs,
+                  pretrain=args.pretrain, progress=progress, say=stderr_say(args.quiet) or _mute,
+                  jobs=args.jobs,
                   precision=args.precision, only_runs=_run_range(args.only_runs))
     if not args.quiet:
         for a in agents:
@@ -96,6 +128,10 @@ def _learn(args: argparse.Namespace) -> int:
             print(f"a part: runs {summary['run_ids']} of {summary['of_runs']}; join the parts "
                   f"with `cst-bayes pinball combine PART... --out DIR`")
     return 0
+
+
+def _mute(msg: str) -> None:
+    """A progress callback that prints nothing (``--quiet``)."""
 
 
 def _combine(args: argparse.Namespace) -> int:
@@ -119,39 +155,63 @@ def _combine(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``pinball`` subcommand group (``trees``, ``record``, ``learn``, ``combine``)."""
-    p = subparsers.add_parser(
-        "pinball", help="the Pinball experiment (Section 5): expert pairs, skill trees",
+    p = add_command(
+        subparsers, "pinball", help="the Pinball experiment (Section 5): expert pairs, skill trees",
         description="Pinball (Section 5 of the paper): build skill trees from expert "
-                    "demonstration pairs, or record a human demonstration.")
+                    "demonstration pairs, record a human demonstration, learn with the "
+                    "skills as options (Figure 11) and join the parts of that experiment.",
+        examples=[(what, cmd) for what, cmd in (TREES_EXAMPLES[:1] + RECORD_EXAMPLES[:1]
+                                                + LEARN_EXAMPLES[:1] + COMBINE_EXAMPLES)])
     sub = p.add_subparsers(dest="pinball_command", metavar="SUBCOMMAND", required=True,
                            parser_class=type(p))
-    t = sub.add_parser(
-        "trees", help="expert pairs -> segmentation -> skill trees, with and without the bias",
+    _register_trees(sub)
+    _register_record(sub)
+    _register_learn(sub)
+    _register_combine(sub)
+
+
+def _register_trees(sub) -> None:
+    t = add_command(
+        sub, "trees", help="expert pairs -> segmentation -> skill trees, with and without the "
+                           "bias",
         description="Play --pairs pairs of expert demonstrations (one from each start state of "
                     "the paper's instance), segment and merge each pair with CST with and "
                     "without the alignment bias, and write the demonstrations (CSV), "
                     "config.toml, map.toml, summary.json, tree JSON and Figures 8-10 into "
                     "--out. If the expert cannot reach the hole, says so and exits with status "
-                    "2, writing nothing.")
-    t.add_argument("--pairs", type=int, default=5, help="demonstration pairs (default 5)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the expert and the detector")
-    t.add_argument("--out", default="out", help="output directory (default out/)")
-    t.add_argument("--quiet", action="store_true", help="no progress on stderr")
+                    "2, writing nothing.",
+        examples=TREES_EXAMPLES)
+    t.add_argument("--pairs", type=int_in(1), default=5, metavar="P",
+                   help="demonstration pairs (default 5)")
+    add_seed(t, "seed of the expert and the detector (default 0)", default=0)
+    add_out_dir(t, "the demonstrations, config.toml, trees, summary.json and figures",
+                default="out")
+    add_quiet(t, "no progress on stderr and no summary")
     t.set_defaults(func=_trees)
-    r = sub.add_parser(
-        "record", help="play with the arrow keys and record a demonstration as CSV",
+
+
+def _register_record(sub) -> None:
+    r = add_command(
+        sub, "record", help="play with the arrow keys and record a demonstration as CSV",
         description="Open a window with the map; the arrow keys push the ball (a fixed number "
                     "of steps per second); when it reaches the hole the play is written to "
                     "--out with the expert demonstrations' columns. Giving up (q) writes "
-                    "nothing and exits with status 2.")
+                    "nothing and exits with status 2. Needs a display.",
+        examples=RECORD_EXAMPLES)
     r.add_argument("--map", default="hard_two_starts",
                    help="a shipped map name or a pynball-rl TOML map (default hard_two_starts)")
-    r.add_argument("--out", required=True, help="the CSV to write")
-    r.add_argument("--start", type=int, default=0, help="index of the start state (default 0)")
+    r.add_argument("--out", required=True, metavar="PLAY.csv",
+                   help="the CSV file to write (its directory must exist)")
+    r.add_argument("--start", type=int_in(0), default=0, metavar="I",
+                   help="index of the start state (default 0)")
     r.add_argument("--rate", type=float, default=20.0, help="steps per second (default 20)")
+    add_quiet(r, "print nothing once the play is written")
     r.set_defaults(func=_record)
-    ln = sub.add_parser(
-        "learn", help="learning curves of agents given skill-tree options (cf. Figure 11)",
+
+
+def _register_learn(sub) -> None:
+    ln = add_command(
+        sub, "learn", help="learning curves of agents given skill-tree options (cf. Figure 11)",
         description="Turn each pair's skill tree into options (initiation sets from the "
                     "demonstrations, policies initialised by 10 episodes of experience "
                     "replay) and learn the task with them (SMDP Q(lambda) over options and "
@@ -161,19 +221,21 @@ def register(subparsers) -> None:
                     "from --trees (a `cst-bayes pinball trees` folder) or are built first "
                     "(--pairs pairs, into OUT/trees). The defaults are the small CI setting; "
                     "--paper is Section 5.3's 100 runs x 150 episodes, 5 trees, 250 "
-                    "pre-training episodes.")
-    ln.add_argument("--runs", type=int, default=10, help="runs per agent (default 10)")
-    ln.add_argument("--episodes", type=int, default=60, help="episodes per run (default 60)")
+                    "pre-training episodes.",
+        examples=LEARN_EXAMPLES)
+    ln.add_argument("--runs", type=int_in(1), default=10, metavar="R",
+                    help="runs per agent (default 10)")
+    ln.add_argument("--episodes", type=int_in(1), default=60, metavar="E",
+                    help="episodes per run (default 60)")
     ln.add_argument("--agents", default="cst,skill_chaining,pre_learned",
                     help="comma-separated agents from cst, skill_chaining, pre_learned, flat, "
                          "replay_chaining (default cst,skill_chaining,pre_learned)")
-    ln.add_argument("--pretrain", type=int, default=None,
+    ln.add_argument("--pretrain", type=int_in(1), default=None, metavar="E",
                     help="skill-chaining episodes whose skills the pre_learned agents get "
                          "(default --episodes; the paper: 250)")
-    ln.add_argument("--jobs", type=int, default=None,
-                    help="1 or 2 processes: with 2, each agent's first half of the runs "
-                         "learns in this one and the second half in a second, one core each "
-                         "(the same outputs; default 2 where two cores are available)")
+    add_jobs(ln, "1 or 2 processes: with 2, each agent's first half of the runs learns in "
+                 "this one and the second half in a second, one core each (the same outputs; "
+                 "default 2 where two cores are available)", most=2)
     ln.add_argument("--precision", choices=("float32", "float64"), default="float32",
                     help="the learners' floating-point precision (the simulator is always "
                          "float64; float32, the default, is about 2x faster)")
@@ -185,26 +247,31 @@ def register(subparsers) -> None:
                          "a part of the experiment, the same runs as in a whole one; join the "
                          "parts with `cst-bayes pinball combine` (give every part the same "
                          "--trees)")
-    ln.add_argument("--seed", type=int, default=0, help="seed of the runs (and of built trees)")
-    ln.add_argument("--trees", default=None, help="a `cst-bayes pinball trees` output folder")
-    ln.add_argument("--pairs", type=int, default=1,
+    add_seed(ln, "seed of the runs (and of built trees; default 0)", default=0)
+    ln.add_argument("--trees", default=None, metavar="DIR",
+                    help="a `cst-bayes pinball trees` output folder")
+    ln.add_argument("--pairs", type=int_in(1), default=1, metavar="P",
                     help="pairs to build when --trees is not given (default 1)")
-    ln.add_argument("--max-steps", type=int, default=None,
+    ln.add_argument("--max-steps", type=int_in(1), default=None, metavar="N",
                     help="episode step cap (default 2000)")
-    ln.add_argument("--out", default="out", help="output directory (default out/)")
-    ln.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_out_dir(ln, "summary.json, curves.csv and figure11.png", default="out")
+    add_quiet(ln, "no progress on stderr and no summary")
     ln.set_defaults(func=_learn)
-    c = sub.add_parser(
-        "combine", help="join the parts of one learning experiment (learn --only-runs)",
+
+
+def _register_combine(sub) -> None:
+    c = add_command(
+        sub, "combine", help="join the parts of one learning experiment (learn --only-runs)",
         description="Join `cst-bayes pinball learn --only-runs A-B` output folders of one "
                     "experiment (the same episodes, agents, settings and --trees; no run in "
                     "two parts) into one: summary.json, curves.csv and figure11.png in --out, "
                     "as a single learn over those runs writes them; the seconds are the "
                     "parts' added up. Missing runs are an error (exit status 2, nothing "
-                    "written) unless --partial.")
+                    "written) unless --partial.",
+        examples=COMBINE_EXAMPLES)
     c.add_argument("parts", nargs="+", metavar="PART", help="learn output folders")
-    c.add_argument("--out", required=True, help="the joined output folder (not a part)")
+    add_out_dir(c, "the joined summary.json, curves.csv and figure11.png (not a part)")
     c.add_argument("--partial", action="store_true",
                    help="join parts that do not hold all the experiment's runs")
-    c.add_argument("--quiet", action="store_true", help="print nothing")
+    add_quiet(c, "no summary (notes still go to stderr)")
     c.set_defaults(func=_combine)

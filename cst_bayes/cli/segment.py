@@ -2,10 +2,14 @@
 
 Usage::
 
-    cst-bayes segment DEMO.csv --config CFG.toml [--method online|exact] [--out OUT.json]
-                      [--plot OUT.png] [--seed S] [--quiet]
+    cst-bayes segment DEMO --config CFG.toml [--out OUT.json|-] [--plot FIG.png]
+                      [--method online|exact] [--seed S] [--quiet]
 
-Without ``--out`` the chain (:meth:`SkillChain.to_json`) is printed on stdout.
+DEMO is a CSV or a Parquet file (:meth:`~cst_bayes.Demonstration.read`); a directory or several
+files are for ``cst-bayes segment-many``. The chain (:meth:`SkillChain.to_json`) goes to
+``--out`` or, by default (``--out -``), to stdout; the summary goes to stdout after a file is
+written, to stderr when the chain went to stdout. ``--plot`` draws the figure after the chain
+is written: if it fails, the chain is kept and the exit status is 1.
 """
 
 from __future__ import annotations
@@ -13,12 +17,31 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cst_bayes.cli.guard import add_detector_options
+from cst_bayes.cli.files import (
+    check_out,
+    check_plot,
+    demonstration_path,
+    draw_figure,
+    write_document,
+)
+from cst_bayes.cli.options import add_command, add_detector_options, add_out_file
 
 __all__ = ["register", "PROGRESS_MIN_STEPS"]
 
 PROGRESS_MIN_STEPS = 1000
 """Demonstrations shorter than this get no progress bar."""
+
+MANY = "use cst-bayes segment-many"
+"""What to run instead of ``segment`` on many demonstrations."""
+
+EXAMPLES = [
+    ("segment the Nile series exactly, the chain as JSON on stdout",
+     "cst-bayes segment notebooks/data/nile.csv --config notebooks/data/nile.toml "
+     "--method exact"),
+    ("segment a Pinball demonstration into a file, with its figure",
+     "cst-bayes segment notebooks/data/pinball_demo0.csv --config notebooks/data/pinball.toml "
+     "--out chain.json --plot chain.png"),
+]
 
 
 def progress_bar(total: int, desc: str, quiet: bool):
@@ -33,15 +56,18 @@ def progress_bar(total: int, desc: str, quiet: bool):
 
 def _segment(args: argparse.Namespace) -> int:
     from cst_bayes.config import CSTConfig
-    from cst_bayes.output import PLOT_SUFFIXES, check_output_path, figure_bytes, write_all
+    from cst_bayes.errors import ConfigError
     from cst_bayes.segmentation.pipeline import segment
 
-    out = check_output_path(args.out, (".json",)) if args.out else None
-    plot = check_output_path(args.plot, PLOT_SUFFIXES) if args.plot else None
+    if args.more:
+        raise ConfigError(f"segment reads one demonstration, got {1 + len(args.more)} "
+                          f"files: {MANY} (or cst-bayes tree to merge them)")
+    path = demonstration_path(args.demo, MANY)
+    out, plot = check_out(args.out), check_plot(args.plot)
     config = CSTConfig.from_toml(args.config)
     if args.seed is not None:
         config = config.replace(seed=args.seed)
-    demo = config.load_demonstration(args.demo)
+    demo = config.load_demonstration(path)
     library = config.build_library()
     library.validate(demo)
 
@@ -53,36 +79,39 @@ def _segment(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
 
-    text = chain.to_json()
-    outputs = [] if out is None else [(out, text)]
+    kept = write_document(out, chain.to_json())
+    code = 0
     if plot is not None:
-        import matplotlib
-
         from cst_bayes.plotting import plot_chain
 
-        matplotlib.use("Agg")  # a file, never a window
-        outputs.append((plot, figure_bytes(plot_chain(chain, demo, library), plot, dpi=120)))
-    write_all(outputs)  # computed first, written last: all or nothing
-
-    if out is None:
-        print(text)
-    elif not args.quiet:
-        table = chain.to_dataframe().to_string(index=False, float_format=lambda x: f"{x:.3f}")
-        print(f"{demo.name}: {len(chain)} segments ({args.method}), log MAP {chain.log_map:.4f}")
-        print(table)
-        for path, _ in outputs:
-            print(f"wrote {path}")
-    return 0
+        code = draw_figure(plot, lambda: plot_chain(chain, demo, library), 120, kept)
+    if not args.quiet:  # after a file, on stdout; after the chain on stdout, on stderr
+        stream = sys.stderr if out is None else sys.stdout
+        print(f"{demo.name}: {len(chain)} segments ({args.method}), "
+              f"log MAP {chain.log_map:.4f}", file=stream)
+        if out is not None:
+            table = chain.to_dataframe().to_string(index=False, float_format=lambda x: f"{x:.3f}")
+            print(f"{table}\nwrote {out}")
+        if plot is not None and code == 0:
+            print(f"wrote {plot}", file=stream)
+    return code
 
 
 def register(subparsers) -> None:
     """Add the ``segment`` subcommand (the ``cst_bayes.commands`` entry ``segment``)."""
-    p = subparsers.add_parser(
-        "segment", help="segment a demonstration into a skill chain",
-        description="Segment a demonstration (CSV, one row per step) into a chain of skills "
-                    "by MAP changepoint detection over the config's abstractions.")
-    p.add_argument("demo", metavar="DEMO.csv", help="the demonstration (header row required)")
-    p.add_argument("--out", metavar="OUT.json",
-                   help="write the chain as JSON here (default: print it to stdout)")
+    p = add_command(
+        subparsers, "segment", help="segment a demonstration into a skill chain",
+        description="Segment a demonstration (CSV or Parquet, one row per step) into a chain "
+                    "of skills by MAP changepoint detection over the config's abstractions. "
+                    "The chain is written as JSON to --out (default: stdout). With --plot "
+                    "the figure is drawn after the chain is written; if drawing fails, the "
+                    "chain is kept and the exit status is 1. Bad input: status 2, one line "
+                    "on stderr, nothing written.",
+        examples=EXAMPLES)
+    p.add_argument("demo", metavar="DEMO",
+                   help="the demonstration: a CSV file (comma-separated, header row) or a "
+                        "Parquet file (.parquet)")
+    p.add_argument("more", nargs="*", help=argparse.SUPPRESS)
+    add_out_file(p, "OUT.json", "the chain as JSON", required=False)
     add_detector_options(p)
     p.set_defaults(func=_segment)

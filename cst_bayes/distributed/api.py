@@ -50,7 +50,7 @@ def local_client(workers: int | None = None, dashboard: bool = True) -> Iterator
 
     n = (os.cpu_count() or 1) if workers is None else int(workers)
     if n < 1:
-        raise ConfigError(f"--workers must be at least 1, got {n}")
+        raise ConfigError(f"workers must be at least 1, got {n}")
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0" if dashboard else None) as cluster, \
             Client(cluster) as client:

@@ -1,8 +1,9 @@
 """The demonstrations of a run: files, directories and globs expanded; one file read.
 
-A demonstration is a CSV file (read exactly as ``cst-bayes segment`` reads it) or a Parquet file
-(one row per step, the same columns). Its name, used in outputs and in the seed rule, is its file
-stem, so two inputs with the same stem are refused before any work.
+A demonstration is a CSV or a Parquet file, read by
+:meth:`cst_bayes.demonstration.Demonstration.read` (as ``cst-bayes segment`` reads it). Its
+name, used in outputs and in the seed rule, is its file stem, so two inputs with the same stem
+are refused before any work.
 """
 
 from __future__ import annotations
@@ -11,12 +12,10 @@ import glob
 from collections.abc import Sequence
 from pathlib import Path
 
-from cst_bayes.errors import ConfigError, DemonstrationError
+from cst_bayes.demonstration import SUFFIXES
+from cst_bayes.errors import ConfigError
 
 __all__ = ["SUFFIXES", "expand_inputs", "num_rows", "read_demo"]
-
-SUFFIXES = (".csv", ".parquet")
-"""The demonstration formats."""
 
 
 def _supported(path: Path) -> bool:
@@ -78,21 +77,13 @@ def num_rows(path: Path) -> int:
 
 
 def read_demo(path: str | Path, config):
-    """Read one demonstration with the config's reward and motor columns; a CSV exactly as
-    :meth:`~cst_bayes.CSTConfig.load_demonstration` reads it.
+    """Read one demonstration (CSV or Parquet, by suffix) with the config's reward and motor
+    columns: :meth:`~cst_bayes.demonstration.Demonstration.read`.
 
     Raises:
         DemonstrationError: a missing or malformed file (one line, naming the file).
+        MissingExtraError: a Parquet file without pyarrow.
     """
-    path = Path(path)
-    if path.suffix.lower() != ".parquet":
-        return config.load_demonstration(path)
-    if not path.is_file():
-        raise DemonstrationError(f"demonstration file {str(path)!r} does not exist")
-    import pandas as pd
+    from cst_bayes.demonstration import Demonstration
 
-    try:
-        frame = pd.read_parquet(path)
-    except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a bad file
-        raise DemonstrationError(f"{path}: malformed Parquet file: {exc}".splitlines()[0]) from exc
-    return config.demonstration(frame.reset_index(drop=True), path.stem)
+    return Demonstration.read(path, reward=config.reward_column, motor=config.motor_column)

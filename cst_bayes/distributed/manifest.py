@@ -67,9 +67,9 @@ def read_manifest(out_dir: Path) -> dict[str, Any] | None:
         data = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: not a readable manifest ({exc}); "
-                          "remove it or choose another --out-dir") from exc
+                          "remove it or choose another --out") from exc
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ConfigError(f"{path}: not a {FORMAT!r} manifest; choose another --out-dir")
+        raise ConfigError(f"{path}: not a {FORMAT!r} manifest; choose another --out")
     return data
 
 
@@ -94,7 +94,7 @@ def check_compatible(old: dict[str, Any], new: dict[str, Any], path: Path) -> No
         detail = "; ".join(f"{where}: {a!r} there, {b!r} now" for where, a, b in diffs[:3])
         raise ConfigError(f"{path}: cannot resume, the existing manifest differs ({detail}); "
                           "rerun with the same config, method, seed and packages, or use an "
-                          "empty --out-dir")
+                          "empty --out")
 
 
 def prepare_out_dir(out_dir: str | Path, manifest: dict[str, Any], resume: bool
@@ -112,11 +112,11 @@ def prepare_out_dir(out_dir: str | Path, manifest: dict[str, Any], resume: bool
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
-        raise ConfigError(f"--out-dir {str(out_dir)!r} is a file; give a directory")
+        raise ConfigError(f"--out {str(out_dir)!r} is a file; give a directory")
     entries = sorted(out_dir.iterdir()) if out_dir.is_dir() else []
     if not resume:
         if entries:
-            raise ConfigError(f"--out-dir {str(out_dir)!r} is not empty ({len(entries)} "
+            raise ConfigError(f"--out {str(out_dir)!r} is not empty ({len(entries)} "
                               "entries); pass --resume to continue the run there, or choose an "
                               "empty directory")
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -124,7 +124,7 @@ def prepare_out_dir(out_dir: str | Path, manifest: dict[str, Any], resume: bool
     old = read_manifest(out_dir)
     if old is None:
         if entries:
-            raise ConfigError(f"--out-dir {str(out_dir)!r} holds files but no {MANIFEST}; "
+            raise ConfigError(f"--out {str(out_dir)!r} holds files but no {MANIFEST}; "
                               "it is not a segment-many output directory")
         out_dir.mkdir(parents=True, exist_ok=True)
         return None

@@ -2,14 +2,16 @@
 
 * :func:`plot_forest`: two panels. Left, the forest's trees (Figure 10): every skill drawn at its
   place in its tree (roots at the top, the skills leading into a skill below it, an edge from
-  each skill to its successor), each as a small map of the demonstrations in a 2-D state space
+  each skill to its successor), each as a small map of the demonstrations in the state space
   with the skill's own segments in its colour and, when skills are fitted, its initiation set
   (the demonstration states its classifier accepts) shaded. Right, the demonstrations in that
   state space coloured by the skill each step was assigned to (Figure 9); excised wait steps are
   grey crosses, starts are circles.
 
-The 2-D state space is any two columns of the demonstrations (default ``x`` and ``y`` when every
-demonstration has them, else the first abstraction's first two columns).
+The state space is any two columns of the demonstrations (default ``x`` and ``y`` when every
+demonstration has them, else the first two columns of the first abstraction that reads two or
+more), or one column drawn against the step (the default when every abstraction reads one
+column): :func:`state_columns`.
 """
 
 from __future__ import annotations
@@ -24,9 +26,11 @@ from cst_bayes.errors import CSTError, DemonstrationError
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from cst_bayes.abstraction import AbstractionLibrary
+    from cst_bayes.demonstration import Demonstration
     from cst_bayes.trees.forest import SkillForest
 
-__all__ = ["skill_colors", "tree_layout", "plot_forest"]
+__all__ = ["plot_forest", "skill_colors", "state_columns", "tree_layout"]
 
 
 def skill_colors(ids: Sequence[int]) -> dict[int, Any]:
@@ -69,26 +73,56 @@ def tree_layout(forest: SkillForest) -> dict[int, tuple[float, float]]:
     return {i: (x[i], 1.0 - (depth[i] + 0.5) / levels) for i in forest.nodes}
 
 
-def _plot_columns(forest: SkillForest, columns: Sequence[str] | None) -> tuple[str, str]:
-    demos = list(forest.demos.values())
+def state_columns(demos: Sequence[Demonstration], library: AbstractionLibrary | None = None,
+                  columns: Sequence[str] | None = None) -> tuple[str, ...]:
+    """The state columns :func:`plot_forest` draws the demonstrations in: two (a plane) or one
+    (the state against the step).
+
+    Args:
+        demos: the demonstrations.
+        library: the abstractions, for the default.
+        columns: one or two column names, or None for the default: ``x`` and ``y`` when every
+            demonstration has them, else the first two columns of the first abstraction that
+            reads two or more, else the one column of the first abstraction that reads one.
+
+    Returns:
+        The one or two column names.
+
+    Raises:
+        CSTError: no demonstration, no default, or not one or two columns.
+        DemonstrationError: a demonstration lacks a column.
+    """
     if not demos:
         raise CSTError("plot: the forest has no demonstrations attached; pass them to "
                        "SkillForest.from_json(..., demos=[...])")
     if columns is None:
+        read = [tuple(a.columns) for a in library or ()]
         if all({"x", "y"} <= set(d.frame.columns) for d in demos):
             columns = ("x", "y")
-        elif forest.library is not None and len(forest.library[0].columns) >= 2:
-            columns = forest.library[0].columns[:2]
+        elif any(len(c) >= 2 for c in read):
+            columns = next(c for c in read if len(c) >= 2)[:2]
+        elif any(read):
+            columns = next(c for c in read if c)
         else:
-            raise CSTError("plot: give two state columns to draw (columns=[...])")
+            raise CSTError("plot: no abstraction reads a state column, so there is no state "
+                           "space to draw the demonstrations in; name one or two columns "
+                           "to draw")
     columns = tuple(columns)
-    if len(columns) != 2:
-        raise CSTError(f"plot: columns must name two state variables, got {list(columns)}")
+    if len(columns) not in (1, 2):
+        raise CSTError(f"plot: draw in one or two state columns, got {list(columns)}")
     for d in demos:
         missing = [c for c in columns if c not in d.frame.columns]
         if missing:
             raise DemonstrationError(f"{d.name}: plot column(s) {missing} missing")
     return columns
+
+
+def _drawn(demo: Demonstration, columns: tuple[str, ...]) -> np.ndarray:
+    """The ``(T, 2)`` points a demonstration is drawn at: its two state columns, or the step
+    and its one state column."""
+    if len(columns) == 2:
+        return demo.states(list(columns))
+    return np.column_stack([np.arange(demo.num_steps, dtype=float), demo.states(list(columns))])
 
 
 def _assignments(forest: SkillForest) -> dict[str, np.ndarray]:
@@ -109,7 +143,8 @@ def plot_forest(forest: SkillForest, columns: Sequence[str] | None = None,
 
     Args:
         forest: a :class:`~cst_bayes.trees.forest.SkillForest` with its demonstrations attached.
-        columns: the two state columns to draw in (see the module docstring).
+        columns: the one or two state columns to draw in (:func:`state_columns`; the
+            default: see the module docstring).
         figsize: the figure size (default from the forest's size).
         title: an optional figure title.
 
@@ -118,10 +153,10 @@ def plot_forest(forest: SkillForest, columns: Sequence[str] | None = None,
     """
     import matplotlib.pyplot as plt
 
-    cx, cy = _plot_columns(forest, columns)
+    drawn = state_columns(list(forest.demos.values()), forest.library, columns)
     colors = skill_colors(list(forest.nodes))
     assigned = _assignments(forest)
-    xy = {name: d.states([cx, cy]) for name, d in forest.demos.items()}
+    xy = {name: _drawn(d, drawn) for name, d in forest.demos.items()}
     all_xy = np.concatenate(list(xy.values()))
     pos = tree_layout(forest)
     fig = plt.figure(figsize=figsize or (13.0, 5.5), constrained_layout=True)
@@ -181,10 +216,11 @@ def plot_forest(forest: SkillForest, columns: Sequence[str] | None = None,
     if forest.excised:
         handles.append(plt.Line2D([], [], color="0.5", marker="x", lw=0, label="wait (excised)"))
     ax_map.legend(handles=handles, fontsize=7, loc="best", frameon=False)
-    ax_map.set_xlabel(cx)
-    ax_map.set_ylabel(cy)
+    ax_map.set_xlabel(drawn[0] if len(drawn) == 2 else "step")
+    ax_map.set_ylabel(drawn[-1])
     ax_map.set_title("demonstrations coloured by skill")
-    ax_map.set_aspect("equal", adjustable="datalim")
+    if len(drawn) == 2:  # a plane; a state against the step has no common scale
+        ax_map.set_aspect("equal", adjustable="datalim")
     if title:
         fig.suptitle(title)
     return fig
