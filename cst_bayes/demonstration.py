@@ -68,9 +68,9 @@ def _not_utf8(path: Path, exc: UnicodeDecodeError) -> str:
             "UTF-8")
 
 
-def _check_text(path: Path) -> int:
-    """Refuse a file that is not UTF-8 text, naming what it is; return the number of ``#``
-    comment lines before the header."""
+def _check_text(path: Path, reward: str) -> int:
+    """Refuse a file that is not comma-separated UTF-8 text, naming what it is; return the
+    number of ``#`` comment lines before the header."""
     with open(path, "rb") as fh:
         head = fh.read(_SNIFF_BYTES)
     if head.startswith(PARQUET_MAGIC):
@@ -86,17 +86,18 @@ def _check_text(path: Path) -> int:
         if exc.start < len(head) - 3:  # not just a character cut at the end of the sample
             raise DemonstrationError(_not_utf8(path, exc)) from exc
         text = head[:exc.start].decode("utf-8")
-    skip = 0
-    for line in text.removeprefix("\ufeff").splitlines():
-        if not line.startswith("#"):
-            break
-        skip += 1
+    lines = text.removeprefix("\ufeff").splitlines()
+    skip = next((i for i, line in enumerate(lines) if not line.startswith("#")), len(lines))
+    if skip < len(lines):
+        _check_delimiter(path, lines[skip], reward)
     return skip
 
 
-def _check_delimiter(path: Path, frame: pd.DataFrame, reward: str) -> None:
-    """The reward column is missing: say so if the header looks tab- or ``;``-separated."""
-    header = ",".join(str(c) for c in frame.columns)
+def _check_delimiter(path: Path, header: str, reward: str) -> None:
+    """Refuse a tab- or ``;``-separated header that has no reward column as a comma-separated
+    field."""
+    if reward in (f.strip().strip('"').strip() for f in header.split(",")):
+        return
     for sep, name in (("\t", "tab"), (";", "';'")):
         if sep in header:
             raise DemonstrationError(
@@ -207,7 +208,7 @@ class Demonstration:
             DemonstrationError: naming the file and the problem.
         """
         path = _existing_file(path)
-        skip = _check_text(path)
+        skip = _check_text(path, reward)
         try:
             frame = pd.read_csv(path, skiprows=skip)
         except UnicodeDecodeError as exc:
@@ -219,8 +220,6 @@ class Demonstration:
                 f"{path}: the data rows have more fields than the header's {len(frame.columns)} "
                 "names; fix the header or the rows"
             )
-        if reward not in frame.columns:
-            _check_delimiter(path, frame, reward)
         return cls(frame, reward=reward, motor=motor, name=path.stem)
 
     @classmethod

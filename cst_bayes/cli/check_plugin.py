@@ -97,9 +97,9 @@ def register(subparsers) -> None:
     """Add the ``check-plugin`` subcommand (the ``cst_bayes.commands`` entry)."""
     p = add_command(
         subparsers, "check-plugin", help="run the conformance kit (cst_bayes.testing) on a plugin",
-        description="Check that an installed segment-model or abstraction plugin honours the "
-                    "contract the engine relies on: one line per property, exit status 1 if "
-                    "any fails, 2 on bad input.",
+        description="""Check that an installed segment-model or abstraction plugin honours the
+        contract the engine relies on: one line per property, exit status 1 if any fails, 2 on bad
+        input.""",
         examples=EXAMPLES)
     p.add_argument("name", help="the plugin's entry-point name (e.g. bayes_linear, fourier)")
     p.add_argument("--kind", choices=sorted(KINDS), help="model or abstraction (default: "

@@ -5,10 +5,11 @@ Usage::
     cst-bayes corridor [--demos N] [--seed S] [--out DIR] [--replay-trials N] [--render]
                        [--quiet]
 
-Outside the ``domains.corridor`` package on purpose: registering the subcommand must not import
-pybullet (it prints a banner), so the domain is imported only when the subcommand runs; without
-pybullet that import is one line naming ``pip install "cst-bayes[sim]"`` and exit status 2.
-Progress goes to stderr, the one-line summary to stdout.
+Needs pybullet, the ``sim`` extra; the corridor world is imported only once the command runs
+(so listing the commands prints no pybullet banner), and a missing pybullet is reported as
+``cst-bayes: error: ... pip install "cst-bayes[sim]"`` with exit status 2. Each run reports on
+stderr as it goes; stdout gets one line: the discarded runs, the demonstrations that segment
+into Table 1's skills a-f, and how many merge into one chain.
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ from __future__ import annotations
 import argparse
 
 from cst_bayes.cli.guard import run_robot_experiment
-from cst_bayes.cli.options import add_command, add_robot_experiment_options
+from cst_bayes.cli.options import add_robot_experiment
+
+DESCRIPTION = """Teleoperate the corridor task (Section 6) with a simulated human operator,
+discard runs with perceptual data loss, segment and merge the rest with CST, replay the skills,
+and write summary.json, table1.md, the demonstrations (CSV + config.toml) and figures into
+--out. Exits non-zero without writing results when no run is usable. Needs pip install
+"cst-bayes[sim]" (pybullet)."""
 
 EXAMPLES = [
     ("teleoperate twelve runs, build the skill tree, replay the skills",
@@ -40,20 +47,9 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``corridor`` subcommand."""
-    p = add_command(
+    add_robot_experiment(
         subparsers, "corridor",
         help="teleoperate the uBot corridor task, build the skill tree (Table 1)",
-        description="Teleoperate the corridor task (Section 6) with a simulated human "
-                    "operator, discard runs with perceptual data loss, segment and merge the "
-                    "rest with CST, replay the skills, and write summary.json, table1.md, the "
-                    "demonstrations (CSV + config.toml) and figures into --out. Exits non-zero "
-                    "without writing results when no run is usable. Needs pip install "
-                    "\"cst-bayes[sim]\" (pybullet).",
-        examples=EXAMPLES)
-    add_robot_experiment_options(
-        p, demos=12, demos_help="teleoperated runs (default 12)",
-        seed_help="seed of the runs and the detector (default 0)", replay_trials=10,
-        replay_help="replays per skill and demonstration count, and whole-chain replays "
-                    "(default 10; 0 skips)",
-        render_help="also render the world (TinyRenderer)")
-    p.set_defaults(func=_run)
+        description=DESCRIPTION, examples=EXAMPLES, demos=(12, "teleoperated runs"),
+        replay=(10, "replays per skill and demonstration count, and whole-chain replays"),
+        seeds="the runs and the detector", world="world").set_defaults(func=_run)

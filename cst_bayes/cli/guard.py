@@ -107,7 +107,7 @@ def stderr_say(quiet: bool) -> Callable[[str], None] | None:
 
 def run_robot_experiment(run: Callable[..., dict], args: argparse.Namespace, **extra) -> dict:
     """Call the domain's ``run`` with the options of
-    :func:`~cst_bayes.cli.options.add_robot_experiment_options` (``extra``: the command's own
+    :func:`~cst_bayes.cli.options.add_robot_experiment` (``extra``: the command's own
     keyword arguments, passed through); progress goes to stderr unless ``--quiet``."""
     return run(args.out, n_demos=args.demos, seed=args.seed, render=args.render,
                progress=stderr_say(args.quiet), replay_trials=args.replay_trials, **extra)

@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 
 __all__ = ["STDOUT", "add_command", "add_config", "add_detector_options", "add_jobs",
            "add_method", "add_out_dir", "add_out_file", "add_plot", "add_quiet", "add_renamed",
-           "add_robot_experiment_options", "add_seed", "examples_epilog", "int_in"]
+           "add_robot_experiment", "add_seed", "examples_epilog", "int_in"]
 
 STDOUT = "-"
 """``--out -``: the document goes to stdout."""
@@ -202,19 +202,39 @@ def add_detector_options(parser: argparse.ArgumentParser) -> None:
     add_quiet(parser, "no progress bar and no summary on success")
 
 
-def add_robot_experiment_options(parser: argparse.ArgumentParser, *, demos: int, demos_help: str,
-                                 seed_help: str, replay_trials: int, replay_help: str,
-                                 render_help: str) -> None:
-    """The options the simulated-robot experiments share (``red-room``, ``corridor``):
-    ``--demos``, ``--seed``, ``--out``, ``--replay-trials``, ``--render`` and ``--quiet``,
-    with the command's own defaults and help texts."""
-    parser.add_argument("--demos", type=int_in(1), default=demos, metavar="N", help=demos_help)
-    add_seed(parser, seed_help, default=0)
-    add_out_dir(parser, "summary.json, the tables, demonstrations and figures", default="out")
-    parser.add_argument("--replay-trials", type=int_in(0, hint="0 skips the replay"),
-                        default=replay_trials, metavar="N", help=replay_help)
-    parser.add_argument("--render", action="store_true", help=render_help)
-    add_quiet(parser, "no progress on stderr and no summary")
+def add_robot_experiment(subparsers, name: str, *, help: str, description: str,
+                         examples: Sequence[tuple[str, str]], demos: tuple[int, str],
+                         replay: tuple[int, str], seeds: str,
+                         world: str) -> argparse.ArgumentParser:
+    """Add a simulated-robot experiment (``red-room``, ``corridor``) with the options they
+    share: ``--demos``, ``--seed``, ``--out``, ``--replay-trials``, ``--render``, ``--quiet``.
+
+    Args:
+        subparsers: what ``add_subparsers`` returned.
+        name: the subcommand.
+        help: its line in the command list.
+        description: its ``--help`` text.
+        examples: as for :func:`add_command`.
+        demos: the default number of demonstrations and what one is (``"teleoperated runs"``).
+        replay: the default number of replays and what is replayed.
+        seeds: what ``--seed`` seeds.
+        world: what ``--render`` draws (``"room"``).
+
+    Returns:
+        The new parser.
+    """
+    p = add_command(subparsers, name, help=help, description=description, examples=examples)
+    p.add_argument("--demos", type=int_in(1), default=demos[0], metavar="N",
+                   help=f"{demos[1]} (default {demos[0]})")
+    add_seed(p, f"seed of {seeds} (default 0)", default=0)
+    add_out_dir(p, "summary.json, the tables, demonstrations and figures", default="out")
+    p.add_argument("--replay-trials", type=int_in(0, hint="0 skips the replay"),
+                   default=replay[0], metavar="N",
+                   help=f"{replay[1]} (default {replay[0]}; 0 skips the replay)")
+    p.add_argument("--render", action="store_true", help=f"also render the {world} "
+                                                         "(TinyRenderer)")
+    add_quiet(p, "no progress on stderr and no summary")
+    return p
 
 
 def add_renamed(parser: argparse.ArgumentParser, old: str, new: str) -> None:

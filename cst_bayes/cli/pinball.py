@@ -157,9 +157,9 @@ def register(subparsers) -> None:
     """Add the ``pinball`` subcommand group (``trees``, ``record``, ``learn``, ``combine``)."""
     p = add_command(
         subparsers, "pinball", help="the Pinball experiment (Section 5): expert pairs, skill trees",
-        description="Pinball (Section 5 of the paper): build skill trees from expert "
-                    "demonstration pairs, record a human demonstration, learn with the "
-                    "skills as options (Figure 11) and join the parts of that experiment.",
+        description="""Pinball (Section 5 of the paper): build skill trees from expert
+        demonstration pairs, record a human demonstration, learn with the skills as options (Figure
+        11) and join the parts of that experiment.""",
         examples=[(what, cmd) for what, cmd in (TREES_EXAMPLES[:1] + RECORD_EXAMPLES[:1]
                                                 + LEARN_EXAMPLES[:1] + COMBINE_EXAMPLES)])
     sub = p.add_subparsers(dest="pinball_command", metavar="SUBCOMMAND", required=True,
@@ -174,12 +174,11 @@ def _register_trees(sub) -> None:
     t = add_command(
         sub, "trees", help="expert pairs -> segmentation -> skill trees, with and without the "
                            "bias",
-        description="Play --pairs pairs of expert demonstrations (one from each start state of "
-                    "the paper's instance), segment and merge each pair with CST with and "
-                    "without the alignment bias, and write the demonstrations (CSV), "
-                    "config.toml, map.toml, summary.json, tree JSON and Figures 8-10 into "
-                    "--out. If the expert cannot reach the hole, says so and exits with status "
-                    "2, writing nothing.",
+        description="""Play --pairs pairs of expert demonstrations (one from each start state of
+        the paper's instance), segment and merge each pair with CST with and without the alignment
+        bias, and write the demonstrations (CSV), config.toml, map.toml, summary.json, tree JSON
+        and Figures 8-10 into --out. If the expert cannot reach the hole, says so and exits with
+        status 2, writing nothing.""",
         examples=TREES_EXAMPLES)
     t.add_argument("--pairs", type=int_in(1), default=5, metavar="P",
                    help="demonstration pairs (default 5)")
@@ -193,10 +192,10 @@ def _register_trees(sub) -> None:
 def _register_record(sub) -> None:
     r = add_command(
         sub, "record", help="play with the arrow keys and record a demonstration as CSV",
-        description="Open a window with the map; the arrow keys push the ball (a fixed number "
-                    "of steps per second); when it reaches the hole the play is written to "
-                    "--out with the expert demonstrations' columns. Giving up (q) writes "
-                    "nothing and exits with status 2. Needs a display.",
+        description="""Open a window with the map; the arrow keys push the ball (a fixed number of
+        steps per second); when it reaches the hole the play is written to --out with the expert
+        demonstrations' columns. Giving up (q) writes nothing and exits with status 2. Needs a
+        display.""",
         examples=RECORD_EXAMPLES)
     r.add_argument("--map", default="hard_two_starts",
                    help="a shipped map name or a pynball-rl TOML map (default hard_two_starts)")
@@ -212,16 +211,14 @@ def _register_record(sub) -> None:
 def _register_learn(sub) -> None:
     ln = add_command(
         sub, "learn", help="learning curves of agents given skill-tree options (cf. Figure 11)",
-        description="Turn each pair's skill tree into options (initiation sets from the "
-                    "demonstrations, policies initialised by 10 episodes of experience "
-                    "replay) and learn the task with them (SMDP Q(lambda) over options and "
-                    "primitive actions), against skill chaining from scratch and agents given "
-                    "the skills skill chaining learned in --pretrain episodes; write "
-                    "summary.json, curves.csv and figure11.png into --out. The trees come "
-                    "from --trees (a `cst-bayes pinball trees` folder) or are built first "
-                    "(--pairs pairs, into OUT/trees). The defaults are the small CI setting; "
-                    "--paper is Section 5.3's 100 runs x 150 episodes, 5 trees, 250 "
-                    "pre-training episodes.",
+        description="""Turn each pair's skill tree into options (initiation sets from the
+        demonstrations, policies initialised by 10 episodes of experience replay) and learn the
+        task with them (SMDP Q(lambda) over options and primitive actions), against skill chaining
+        from scratch and agents given the skills skill chaining learned in --pretrain episodes;
+        write summary.json, curves.csv and figure11.png into --out. The trees come from --trees (a
+        `cst-bayes pinball trees` folder) or are built first (--pairs pairs, into OUT/trees). The
+        defaults are the small CI setting; --paper is Section 5.3's 100 runs x 150 episodes, 5
+        trees, 250 pre-training episodes.""",
         examples=LEARN_EXAMPLES)
     ln.add_argument("--runs", type=int_in(1), default=10, metavar="R",
                     help="runs per agent (default 10)")
@@ -262,12 +259,11 @@ def _register_learn(sub) -> None:
 def _register_combine(sub) -> None:
     c = add_command(
         sub, "combine", help="join the parts of one learning experiment (learn --only-runs)",
-        description="Join `cst-bayes pinball learn --only-runs A-B` output folders of one "
-                    "experiment (the same episodes, agents, settings and --trees; no run in "
-                    "two parts) into one: summary.json, curves.csv and figure11.png in --out, "
-                    "as a single learn over those runs writes them; the seconds are the "
-                    "parts' added up. Missing runs are an error (exit status 2, nothing "
-                    "written) unless --partial.",
+        description="""Join `cst-bayes pinball learn --only-runs A-B` output folders of one
+        experiment (the same episodes, agents, settings and --trees; no run in two parts) into one:
+        summary.json, curves.csv and figure11.png in --out, as a single learn over those runs
+        writes them; the seconds are the parts' added up. Missing runs are an error (exit status 2,
+        nothing written) unless --partial.""",
         examples=COMBINE_EXAMPLES)
     c.add_argument("parts", nargs="+", metavar="PART", help="learn output folders")
     add_out_dir(c, "the joined summary.json, curves.csv and figure11.png (not a part)")

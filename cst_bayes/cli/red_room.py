@@ -5,10 +5,11 @@ Usage::
     cst-bayes red-room [--demos N] [--seed S] [--out DIR] [--replay-trials N] [--jobs 1|2]
                        [--render] [--quiet]
 
-Outside the ``domains.red_room`` package on purpose: registering the subcommand must not import
-pybullet (it prints a banner), so the domain is imported only when the subcommand runs; without
-pybullet that import is one line naming ``pip install "cst-bayes[sim]"`` and exit status 2.
-Progress goes to stderr, the one-line summary to stdout.
+The room is simulated with pybullet (``pip install "cst-bayes[sim]"``), which the domain imports
+when the command runs, never at registration (pybullet prints a banner on import); without it
+the command exits with status 2 and that one line. Learning and the demonstrations report
+progress on stderr; the summary (how many demonstrations match Table 2, the skills and trees)
+is one line on stdout.
 """
 
 from __future__ import annotations
@@ -16,7 +17,13 @@ from __future__ import annotations
 import argparse
 
 from cst_bayes.cli.guard import run_robot_experiment
-from cst_bayes.cli.options import add_command, add_jobs, add_robot_experiment_options
+from cst_bayes.cli.options import add_jobs, add_robot_experiment
+
+DESCRIPTION = """Learn the Red Room task (Section 7), record demonstrations of the learned
+controller sequence, segment and merge them with CST, and write summary.json, table2.md, the
+demonstrations and figures into --out. If learning does not find the optimal controller
+sequence, says so in one line and exits with status 2 without writing any output. Needs pip
+install "cst-bayes[sim]" (pybullet)."""
 
 EXAMPLES = [
     ("learn the task, record five demonstrations, build the skill tree (a few minutes)",
@@ -39,22 +46,12 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``red-room`` subcommand."""
-    p = add_command(
+    p = add_robot_experiment(
         subparsers, "red-room",
         help="learn the Red Room task, record demonstrations, build the skill tree",
-        description="Learn the Red Room task (Section 7), record demonstrations of the learned "
-                    "controller sequence, segment and merge them with CST, and write "
-                    "summary.json, table2.md, the demonstrations and figures into --out. If "
-                    "learning does not find the optimal controller sequence, says so in one "
-                    "line and exits with status 2 without writing any output. Needs pip "
-                    "install \"cst-bayes[sim]\" (pybullet).",
-        examples=EXAMPLES)
-    add_robot_experiment_options(
-        p, demos=5, demos_help="number of demonstrations (default 5)",
-        seed_help="seed of learning and demonstrations (default 0)", replay_trials=20,
-        replay_help="replays of each skill and of the whole chain from perturbed starts, "
-        "per policy kind (default 20; 0 skips the replay)",
-        render_help="also render the room (TinyRenderer)")
+        description=DESCRIPTION, examples=EXAMPLES, demos=(5, "number of demonstrations"),
+        replay=(20, "replays of each skill and of the whole chain from perturbed starts, per "
+                    "policy kind"), seeds="learning and demonstrations", world="room")
     add_jobs(p, "processes: 1 learns, then demonstrates; 2 learns in a second process while "
                 "this one demonstrates the optimal sequence and merges, and keeps the result "
                 "only if learning finds that sequence (default: 2 where two cores are "

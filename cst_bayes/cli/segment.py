@@ -101,12 +101,11 @@ def register(subparsers) -> None:
     """Add the ``segment`` subcommand (the ``cst_bayes.commands`` entry ``segment``)."""
     p = add_command(
         subparsers, "segment", help="segment a demonstration into a skill chain",
-        description="Segment a demonstration (CSV or Parquet, one row per step) into a chain "
-                    "of skills by MAP changepoint detection over the config's abstractions. "
-                    "The chain is written as JSON to --out (default: stdout). With --plot "
-                    "the figure is drawn after the chain is written; if drawing fails, the "
-                    "chain is kept and the exit status is 1. Bad input: status 2, one line "
-                    "on stderr, nothing written.",
+        description="""Segment a demonstration (CSV or Parquet, one row per step) into a chain of
+        skills by MAP changepoint detection over the config's abstractions. The chain is written as
+        JSON to --out (default: stdout). With --plot the figure is drawn after the chain is
+        written; if drawing fails, the chain is kept and the exit status is 1. Bad input: status 2,
+        one line on stderr, nothing written.""",
         examples=EXAMPLES)
     p.add_argument("demo", metavar="DEMO",
                    help="the demonstration: a CSV file (comma-separated, header row) or a "

@@ -129,13 +129,12 @@ def register(subparsers) -> None:
     p = add_command(
         subparsers, "segment-many", help="segment many demonstrations on Dask (local or a "
                                          "cluster)",
-        description="Segment many demonstrations (CSV or Parquet files, directories, globs) on "
-                    "Dask distributed: a local cluster of --jobs worker processes, or a running "
-                    "scheduler. Writes STEM.json per demonstration (what cst-bayes segment "
-                    "--out writes), segments.parquet and manifest.json into --out. Resumable; "
-                    "a bad file fails alone. Exit status: 0 when every demonstration was "
-                    "segmented, 1 when some failed (listed on stderr and in the manifest), 2 "
-                    "on bad input (nothing written). Needs pip install \"cst-bayes[dask]\".",
+        description="""Segment many demonstrations (CSV or Parquet files, directories, globs) on
+        Dask distributed: a local cluster of --jobs worker processes, or a running scheduler.
+        Writes STEM.json per demonstration (what cst-bayes segment --out writes), segments.parquet
+        and manifest.json into --out. Resumable; a bad file fails alone. Exit status: 0 when every
+        demonstration was segmented, 1 when some failed (listed on stderr and in the manifest), 2
+        on bad input (nothing written). Needs pip install "cst-bayes[dask]".""",
         examples=EXAMPLES)
     p.add_argument("demo", nargs="+", metavar="DEMO",
                    help="a CSV or Parquet file, a directory of them, or a glob")

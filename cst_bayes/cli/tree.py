@@ -146,12 +146,11 @@ def register(subparsers) -> None:
     """Add the ``tree`` subcommand (the ``cst_bayes.commands`` entry ``tree``)."""
     p = add_command(
         subparsers, "tree", help="segment demonstrations and merge them into skill trees",
-        description="Segment each demonstration (CSV or Parquet) into a skill chain and merge "
-                    "the chains into a forest of skill trees (Section 4 of Konidaris et al. "
-                    "2012), using the config's [merge] table. Progress goes to stderr, the "
-                    "summary to stdout. With --plot the figure is drawn after TREE.json is "
-                    "written; if drawing fails, TREE.json is kept and the exit status is 1. "
-                    "Bad input: status 2, one line on stderr, nothing written.",
+        description="""Segment each demonstration (CSV or Parquet) into a skill chain and merge the
+        chains into a forest of skill trees (Section 4 of Konidaris et al. 2012), using the
+        config's [merge] table. Progress goes to stderr, the summary to stdout. With --plot the
+        figure is drawn after TREE.json is written; if drawing fails, TREE.json is kept and the
+        exit status is 1. Bad input: status 2, one line on stderr, nothing written.""",
         examples=EXAMPLES)
     p.add_argument("demos", nargs="+", metavar="DEMO",
                    help="the demonstrations (CSV or Parquet files), merged in this order")
