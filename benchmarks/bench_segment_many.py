@@ -21,7 +21,7 @@ single-process ones (same seeds, so the same chains). The peak resident memory o
 process is read after its run (``ru_maxrss``).
 
 Usage: ``python benchmarks/bench_segment_many.py [--n 10000] [--steps 1000] [--batch-size 64]
-[--workers 1 2] [--memory-batches 16 64 256] [--memory-only]``; the memory table is the peak
+[--jobs 1 2] [--memory-batches 16 64 256] [--memory-only]``; the memory table is the peak
 resident memory of a fresh process running one batch (a worker's footprint per task).
 Prints markdown tables (pasted into ``benchmarks/README.md``).
 """
@@ -100,7 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=10_000, help="demonstrations (default 10,000)")
     ap.add_argument("--steps", type=int, default=1_000, help="steps each (default 1,000)")
     ap.add_argument("--batch-size", type=int, default=64)
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--jobs", dest="workers", type=int, nargs="+", default=[1, 2],
+                    help="local worker counts to compare (segment-many --jobs; default 1 2)")
     ap.add_argument("--memory-batches", type=int, nargs="*", default=[],
                     help="also measure one process's peak memory for these batch sizes")
     ap.add_argument("--memory-only", action="store_true", help="only the memory table")

@@ -2,18 +2,23 @@
 
 :meth:`Demonstration.read` reads a file in either format (:data:`SUFFIXES`): CSV
 (comma-separated UTF-8 text with a header row) or Parquet (``.parquet``, with the ``parquet``
-extra). Every command and :mod:`cst_bayes.distributed` read files through it.
+extra). Every command and :mod:`cst_bayes.distributed` read files through it. pandas is
+imported when a table is built or read, so that importing this module (for :data:`SUFFIXES`,
+say) stays cheap.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from cst_bayes.errors import DemonstrationError, require_extra
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["PARQUET_MAGIC", "SUFFIXES", "Demonstration"]
 
@@ -28,6 +33,8 @@ _SNIFF_BYTES = 1 << 16
 
 
 def _numeric(frame: pd.DataFrame, column: str, name: str) -> np.ndarray:
+    import pandas as pd
+
     col = frame[column]
     values = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
     bad = np.flatnonzero(~np.isfinite(values))
@@ -127,6 +134,8 @@ class Demonstration:
         motor: str | None = None,
         name: str = "demonstration",
     ) -> None:
+        import pandas as pd
+
         if not isinstance(frame, pd.DataFrame):
             raise DemonstrationError(f"{name}: expected a pandas DataFrame, got {type(frame)}")
         for role, col in (("reward", reward), ("motor", motor)):
@@ -207,6 +216,8 @@ class Demonstration:
         Raises:
             DemonstrationError: naming the file and the problem.
         """
+        import pandas as pd
+
         path = _existing_file(path)
         skip = _check_text(path, reward)
         try:
@@ -233,6 +244,8 @@ class Demonstration:
             DemonstrationError: a missing file, or one that is not Parquet (naming the file).
             MissingExtraError: pyarrow is not installed.
         """
+        import pandas as pd
+
         path = _existing_file(path)
         require_extra("pyarrow", "parquet", "reading Parquet demonstrations")
         with open(path, "rb") as fh:

@@ -544,3 +544,16 @@ def test_check_plugin_quiet_prints_only_failures(capsys, monkeypatch):
                            "--quiet")
     assert code == 1 and stdout.splitlines()
     assert all(line.startswith("FAIL ") for line in stdout.splitlines())
+
+
+def test_a_third_party_command_gets_the_same_help(monkeypatch, capsys):
+    """The example plugin package's ``describe`` declares its options with
+    :mod:`cst_bayes.cli.options`, like the built-ins."""
+    monkeypatch.syspath_prepend(str(Path(__file__).parent / "plugins"))
+    try:
+        assert cli.main(["describe", "--help"]) == 0
+        text = capsys.readouterr().out
+    finally:
+        for name in ("cst_thirdparty", "cst_thirdparty.commands"):
+            sys.modules.pop(name, None)
+    assert "--config CFG.toml" in text and "\nExamples:\n  # " in text

@@ -17,7 +17,8 @@ Inputs start from one small valid config and demonstration and get generated cor
 missing, extra, misspelled and retyped keys (strings for numbers, negative, zero, NaN, inf,
 huge, subnormal), tables replaced by scalars or emptied, duplicated abstraction names, unknown
 bases, bad ``ranges``, malformed TOML and non-UTF-8 bytes; CSVs with missing or duplicated
-columns, non-numeric, non-finite or huge cells, ragged rows, stray bytes, empty or too short;
+columns, non-numeric, non-finite or huge cells, ragged rows, stray bytes, empty or too short,
+tab- or ``;``-separated, or starting like a Parquet file;
 output paths in missing directories, with wrong suffixes, naming a directory or holding odd
 characters.
 
@@ -457,8 +458,8 @@ def _sweep_cases(base: dict[str, Any], pools: dict[tuple, list[Any]],
 CELL_VALUES = ["abc", "", "nan", "NaN", "inf", "-inf", "1e400", "1e300", "-1e300", "1e150",
                "True", "0x10", "\x00", "1,2", '"', "1e-320", "99999999999999999999999",
                " 0.5 ", "1_000", "0.5.5", "\u00e9", "2.0", "-0.0"]
-WHOLE_FILES = ["empty", "blank", "header_only", "one_row", "bom", "crlf", "semicolon", "spaces",
-               "nonutf8_header", "index_column", "quoted"]
+WHOLE_FILES = ["empty", "blank", "header_only", "one_row", "bom", "crlf", "semicolon", "tab",
+               "spaces", "nonutf8_header", "index_column", "quoted", "parquet_bytes"]
 BAD_BYTES = [b"\xff", b"\xc3", b"\xfe\xff", b"\x00", b"\r", b'"', b",", b"\n"]
 CsvOp = tuple
 
@@ -542,6 +543,10 @@ def _whole_file(data: bytes, what: str) -> bytes:
         return data.replace(b"\n", b"\r\n")
     if what == "semicolon":
         return data.replace(b",", b";")
+    if what == "tab":
+        return data.replace(b",", b"\t")
+    if what == "parquet_bytes":  # a Parquet file's magic bytes, without its suffix
+        return b"PAR1" + data
     if what == "spaces":
         return data.replace(b",", b" , ")
     if what == "nonutf8_header":  # "x\xe9": Latin-1, not UTF-8

@@ -152,12 +152,12 @@ def test_thirdparty_plugin_of_every_kind_end_to_end(thirdparty, tmp_path, capfd)
     assert forest["decisions"] and all(s["abstraction"] == "bumps"
                                        for t in forest["trees"] for s in t["skills"])
     capfd.readouterr()
-    assert main(["describe", str(toml), "--group", "cst_bayes.resamplers"]) == 0
+    assert main(["describe", "--config", str(toml), "--group", "cst_bayes.resamplers"]) == 0
     printed, _ = capfd.readouterr()
     assert "banner" not in printed
     assert json.loads(printed) == {"abstractions": ["bumps"],
                                    "installed": ["keep_heaviest", "stratified_optimal",
                                                  "systematic"]}
-    assert main(["describe", str(toml), "--group", "nope"]) == 2
+    assert main(["describe", "--config", str(toml), "--group", "nope"]) == 2
     _, err = capfd.readouterr()
     assert err.strip().startswith("cst-bayes: error: --group must be one of")

@@ -17,18 +17,27 @@ def test_pinball_is_registered(capsys):
     for option in ("--pairs", "--seed", "--out", "--quiet"):
         assert option in text
     assert cli.main(["pinball", "record", "--help"]) == 0
-    assert "--map" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    for option in ("--map", "--out", "--start", "--rate", "--quiet"):
+        assert option in text
 
 
 @pytest.mark.parametrize("argv, needle", [
-    (["--pairs", "0"], "--pairs must be >= 1"),
-    (["--seed", "-1"], "--seed must be >= 0"),
+    (["--pairs", "0"], "argument --pairs: must be >= 1, got 0"),
+    (["--seed", "-1"], "argument --seed: must be >= 0, got -1"),
 ])
 def test_bad_arguments_exit_2_and_write_nothing(tmp_path, capsys, argv, needle):
     out = tmp_path / "out"
     assert cli.main(["pinball", "trees", *argv, "--out", str(out), "--quiet"]) == 2
     assert needle in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_record_checks_its_output_before_the_play(tmp_path, capsys):
+    code = cli.main(["pinball", "record", "--out", str(tmp_path / "no" / "p.csv")])
+    assert code == 2 and "does not exist" in capsys.readouterr().err
+    code = cli.main(["pinball", "record", "--out", str(tmp_path / "p.json")])
+    assert code == 2 and "unsupported extension '.json'" in capsys.readouterr().err
 
 
 def test_record_refuses_a_bad_map(tmp_path, capsys):

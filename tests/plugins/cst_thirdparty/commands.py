@@ -1,5 +1,8 @@
 """A third-party ``cst-bayes`` subcommand (``cst_bayes.commands``): ``cst-bayes describe``.
 
+It speaks the built-in commands' vocabulary through :mod:`cst_bayes.cli.options`
+(``add_command`` gives it an ``Examples:`` epilog, ``add_config`` the ``--config`` option).
+
 It prints a banner on import, as a C extension would (pybullet does): ``cst-bayes`` keeps it off
 stdout, so the JSON this command prints stays clean.
 """
@@ -22,7 +25,16 @@ def _describe(args):
 
 
 def register(subparsers):
-    p = subparsers.add_parser("describe", help="list a config's abstractions and a plugin group")
-    p.add_argument("config")
-    p.add_argument("--group", default="cst_bayes.abstractions")
+    from cst_bayes.cli.options import add_command, add_config
+
+    p = add_command(
+        subparsers, "describe", help="list a config's abstractions and a plugin group",
+        description="Print, as JSON, the names of a config's abstractions and the plugins "
+                    "installed in one entry-point group.",
+        examples=[("the abstractions of the Pinball config and the installed resamplers",
+                   "cst-bayes describe --config notebooks/data/pinball.toml "
+                   "--group cst_bayes.resamplers")])
+    add_config(p)
+    p.add_argument("--group", default="cst_bayes.abstractions",
+                   help="an entry-point group (default cst_bayes.abstractions)")
     p.set_defaults(func=_describe)
