@@ -1,8 +1,11 @@
-"""Writing results: validated output paths, atomic all-or-nothing writes, figures as bytes.
+"""Writing results: validated output paths, atomic writes, figures as bytes.
 
-Every command computes all of its outputs first and writes them last (:func:`write_all`), each
-through a temporary file in the target directory renamed into place (:func:`atomic_write`), so a
-failed run leaves no output behind and never a half-written file.
+Every output path is checked before any work (:func:`check_output_path`), and every file is
+written through a temporary file in the target directory renamed into place
+(:func:`atomic_write`), so no run leaves a half-written file. A command writes its results once
+they are all computed (:func:`write_all`), so bad input or a failed computation leaves no output
+behind. A figure is the exception: it is drawn after the result it shows has been written, so
+that a figure that fails never costs the result (:mod:`cst_bayes.cli.files`).
 """
 
 from __future__ import annotations
