@@ -46,6 +46,7 @@ class _Generated(SphinxDirective):
         raise NotImplementedError
 
     def run(self) -> list[nodes.Node]:
+        self.env.note_reread()  # generated from the code: re-read at every build
         try:
             sections = self.sections()
         except Exception as exc:  # the page says what failed, and -W fails the build
@@ -116,6 +117,7 @@ class PublicApi(SphinxDirective):
     """
 
     def run(self) -> list[nodes.Node]:
+        self.env.note_reread()  # the docstrings may have changed
         groups: dict[str, list[tuple[str, str]]] = {}
         for name, module in public_names().items():
             obj = getattr(importlib.import_module(module), name)
