@@ -21,7 +21,8 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["Section", "inline", "label", "config_sections", "cli_sections", "schema_sections",
+__all__ = ["Section", "inline", "label", "key_label", "config_sections", "cli_sections",
+           "schema_sections",
            "api_rst", "TABLE_TITLES"]
 
 TABLE_TITLES = {"cst": "[cst]", "columns": "[columns]", "abstraction": "[[abstraction]]",
@@ -92,12 +93,19 @@ def _fenced(text: str, language: str = "text") -> str:
 
 
 # -- configuration ------------------------------------------------------------------------------
+def key_label(key: Any) -> str:
+    """The label of a configuration key: ``config-cst-seed`` for the engine's,
+    ``config-cst-bayes-linear-delta`` for a plugin's (owner ``model bayes_linear``)."""
+    owner = "" if key.owner == "engine" else key.owner.partition(" ")[2] or key.owner
+    return label("config", key.table, owner, key.name)
+
+
 def _key_entry(table: str, key: Any) -> str:
     facts = [(name, value) for name, value in
              (("Type", key.type), ("Default", key.default), ("Valid values", key.valid)) if value]
     facts_text = "; ".join(f"*{name}:* {inline(value)}" for name, value in facts)
     description = inline(key.description) or "(no description)"
-    return (f"({label('config', table, key.name)})=\n{code(key.name)}\n"
+    return (f"({key_label(key)})=\n{code(key.name)}\n"
             f": {description}\n\n  {facts_text}\n")
 
 
@@ -174,7 +182,7 @@ def _options(parser: argparse.ArgumentParser, width: int) -> str:
     parts: list[str] = []
     for group in parser._action_groups:
         actions = [a for a in group._group_actions if a.help is not argparse.SUPPRESS
-                   and not isinstance(a, argparse._SubParsersAction)]
+                   and not isinstance(a, argparse._SubParsersAction | argparse._HelpAction)]
         if not actions:
             continue
         parts.append(f"**{inline((group.title or 'options').capitalize())}**\n")
@@ -187,8 +195,8 @@ def _options(parser: argparse.ArgumentParser, width: int) -> str:
 
 
 def cli_sections(parser: argparse.ArgumentParser, width: int = 88) -> list[Section]:
-    """The parser and every subparser below it (depth first): usage, description, options, the
-    list of subcommands and the epilog (verbatim, as a code block).
+    """The parser and every subparser below it (depth first): usage, description, options
+    (``--help`` aside), the list of subcommands and the epilog (verbatim, as a code block).
 
     Args:
         parser: the top-level parser.
