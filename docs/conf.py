@@ -9,7 +9,7 @@ by the extension in ``docs/_ext/cst_docs``.
 
 from __future__ import annotations
 
-import shutil
+import json
 import sys
 from pathlib import Path
 
@@ -18,8 +18,22 @@ ROOT = HERE.parent
 sys.path.insert(0, str(HERE / "_ext"))
 
 
+def _for_docs(notebook: bytes) -> bytes:
+    """A notebook as the docs render it: its Markdown links into ``docs/`` (written relative to
+    ``notebooks/``, ``../docs/page.md``) rewritten relative to the copy in ``docs/notebooks/``
+    (``../page.md``); nothing else changes."""
+    data = json.loads(notebook)
+    for cell in data.get("cells", []):
+        if cell.get("cell_type") == "markdown":
+            source = cell["source"]
+            text = "".join(source) if isinstance(source, list) else source
+            cell["source"] = text.replace("](../docs/", "](../")
+    return (json.dumps(data, indent=1, ensure_ascii=False) + "\n").encode()
+
+
 def _copy_notebooks(source: Path, dest: Path) -> None:
-    """Mirror ``source/*.ipynb`` into ``dest``: copy new or changed ones, drop stale ones.
+    """Mirror ``source/*.ipynb`` into ``dest`` (see :func:`_for_docs`): write new or changed
+    ones, drop stale ones.
 
     Unchanged copies keep their modification time, so an incremental build re-reads only the
     notebooks that changed.
@@ -28,8 +42,9 @@ def _copy_notebooks(source: Path, dest: Path) -> None:
     wanted = {p.name: p for p in sorted(source.glob("*.ipynb"))}
     for name, path in wanted.items():
         target = dest / name
-        if not target.exists() or target.read_bytes() != path.read_bytes():
-            shutil.copy2(path, target)
+        text = _for_docs(path.read_bytes())
+        if not target.exists() or target.read_bytes() != text:
+            target.write_bytes(text)
     for stale in dest.glob("*.ipynb"):
         if stale.name not in wanted:
             stale.unlink()
