@@ -10,7 +10,6 @@ the test suite, and not only in the documentation build.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import importlib.util
 import json
 import sys
@@ -18,6 +17,8 @@ from importlib.resources import files
 from pathlib import Path
 
 import pytest
+
+from cst_bayes.schema import ConfigKey
 
 RENDER = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "cst_docs" / "render.py"
 
@@ -34,17 +35,7 @@ def render():
         del sys.modules[spec.name]
 
 
-@dataclasses.dataclass(frozen=True)
-class FakeKey:
-    """What ``cst_bayes.config.ConfigKey`` holds."""
-
-    table: str
-    name: str
-    type: str
-    default: str
-    description: str
-    valid: str
-    owner: str
+FakeKey = ConfigKey  # the real record type, filled with fake keys
 
 
 FAKE_KEYS = [
