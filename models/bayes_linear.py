@@ -244,7 +244,7 @@ signal set gamma = 0, and the noise prior is estimated from the data
         P = stats.P - jnp.outer(Pphi, Pphi) / denom
         P = 0.5 * (P + P.T)
         z = g * stats.z + phi_t
-        tr1 = 1.0 + g * g * stats.tr1  # updated before use (errata 5)
+        tr1 = 1.0 + g * g * stats.tr1  # updated before use (Figure 6; docs/paper.md)
         sum_r2 = stats.sum_r2 + r_t * r_t * tr1 + 2.0 * g * r_t * stats.tr2
         tr2 = g * stats.tr2 + r_t * tr1
         return BayesLinearStats(

@@ -27,7 +27,7 @@ Cost: an update is O(m^2 + m d + d^2) (Sherman-Morrison on ``P = (A + lambda I)^
 determinant lemma on ``log|A + lambda I|``, a rank-one ``B`` and a rank-two ``Y^T Y`` update);
 an evidence is O(m^2 d + m d^2 + d^3) (``S`` and its eigenvalues).
 
-Decisions where the issue is silent: ``gamma`` defaults to 0 (a policy is regressed on the
+Choices the paper leaves open: ``gamma`` defaults to 0 (a policy is regressed on the
 state, not a return); ``targets``, ``nu`` and ``psi`` must be given (the noise scale must match
 the data's, as ``bayes_linear`` requires its noise prior); the evidence clips the eigenvalues
 of ``S`` (positive semi-definite exactly) at zero against rounding, as ``bayes_linear`` clips
