@@ -23,6 +23,8 @@ check and the error type to raise.
 
 from __future__ import annotations
 
+import functools
+import sys
 from functools import cache
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
@@ -39,8 +41,18 @@ GROUPS = (MODELS, ABSTRACTIONS, RESAMPLERS, OVERLAP_TESTS, COMMANDS)
 
 
 def installed(group: str) -> dict[str, EntryPoint]:
-    """The installed entries of an entry-point group, by name."""
-    return {ep.name: ep for ep in entry_points(group=group)}
+    """The installed entries of an entry-point group, by name.
+
+    Reading the installed packages' metadata takes tens of milliseconds, so the result is kept
+    for as long as ``sys.path`` is unchanged (adding a folder to it, as a plugin's tests do,
+    reads the metadata anew).
+    """
+    return dict(_installed(group, tuple(sys.path)))
+
+
+@functools.lru_cache(maxsize=32)
+def _installed(group: str, path: tuple[str, ...]) -> tuple[tuple[str, EntryPoint], ...]:
+    return tuple((ep.name, ep) for ep in entry_points(group=group))
 
 
 def names(group: str) -> list[str]:
