@@ -57,7 +57,8 @@ def test_command_line_reports_a_bad_env_in_one_line(monkeypatch, capsys):
 
 def test_libraries_loaded_later_start_capped(tmp_path):
     """Called first thing (as the command line does), before NumPy and SciPy are loaded."""
-    code = ("from cst_bayes import blas_threads; import sys; assert 'numpy' not in sys.modules\n"
+    code = ("from cst_bayes.runtime import blas_threads; import sys\n"
+            "assert 'numpy' not in sys.modules\n"
             "blas_threads.limit()\n"
             "import numpy, scipy.linalg; from threadpoolctl import threadpool_info\n"
             "print(sorted({p['num_threads'] for p in threadpool_info() "

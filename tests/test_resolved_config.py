@@ -38,19 +38,22 @@ def test_no_noise_prior_and_returns_is_an_error_that_says_what_to_add(tmp_path):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("scale", [0.01, 1.0, 100.0])
-def test_a_plain_signal_with_no_noise_prior_finds_its_three_segments(scale):
-    """The robust estimate adapts to the signal's scale. On 10 seeds per scale the online
-    detector finds the three segments every time (measured: 30 of 30); the test allows one miss
-    per scale, and requires every changepoint found within 10 steps of the truth."""
+@pytest.mark.parametrize(("scale", "seeds", "misses"), [(1.0, 10, 1), (0.01, 3, 0),
+                                                       (100.0, 3, 0)])
+def test_a_plain_signal_with_no_noise_prior_finds_its_three_segments(scale, seeds, misses):
+    """The robust estimate adapts to the signal's scale. On 10 seeds at each of these scales the
+    online detector found the three segments every time (30 of 30, measured once); the test
+    runs 10 seeds at scale 1 allowing one miss, 3 at the extreme scales allowing none (each
+    demonstration has its own estimate, hence its own compiled model), and requires every
+    changepoint within 10 steps of the truth."""
     config = CSTConfig(model_options={"gamma": 0.0}, abstractions=LEVEL)
     hits = 0
-    for seed in range(10):
+    for seed in range(seeds):
         chain = segment(pd.DataFrame({"reward": three_levels(seed, scale)}), config, seed=seed)
         if len(chain) == 3 and all(abs(c - t) <= 10 for c, t in
                                    zip(chain.changepoints, (200, 400), strict=True)):
             hits += 1
-    assert hits >= 9
+    assert hits >= seeds - misses
 
 
 def test_the_chain_records_the_estimated_prior_and_every_default():
