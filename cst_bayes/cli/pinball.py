@@ -98,6 +98,10 @@ def _learn(args: argparse.Namespace) -> int:
         # Section 5.3: 100 runs (20 per each of the 5 trees), 150 episodes, skills of 250
         # skill-chaining episodes for the pre-learned agents
         args.runs, args.episodes, args.pretrain = 100, 150, 250
+        if args.max_steps is None:
+            from cst_bayes.domains.pinball.learning import PAPER_MAX_STEPS
+
+            args.max_steps = PAPER_MAX_STEPS
         if args.trees is None:
             args.pairs = 5
     bars: dict[str, object] = {}
@@ -238,7 +242,8 @@ def _register_learn(sub) -> None:
                          "float64; float32, the default, is about 2x faster)")
     ln.add_argument("--paper", action="store_true",
                     help="the paper's setting: 100 runs x 150 episodes, --pretrain 250, "
-                         "5 pairs' trees (overrides --runs, --episodes, --pretrain)")
+                         "5 pairs' trees, --max-steps 20000 unless given (overrides --runs, "
+                         "--episodes, --pretrain)")
     ln.add_argument("--only-runs", default=None, metavar="A-B",
                     help="learn only runs A to B (inclusive, numbered from 0) of the --runs: "
                          "a part of the experiment, the same runs as in a whole one; join the "
@@ -250,7 +255,7 @@ def _register_learn(sub) -> None:
     ln.add_argument("--pairs", type=int_in(1), default=1, metavar="P",
                     help="pairs to build when --trees is not given (default 1)")
     ln.add_argument("--max-steps", type=int_in(1), default=None, metavar="N",
-                    help="episode step cap (default 2000)")
+                    help="episode step cap (default 2000; 20000 with --paper)")
     add_out_dir(ln, "summary.json, curves.csv and figure11.png", default="out")
     add_quiet(ln, "no progress on stderr and no summary")
     ln.set_defaults(func=_learn)

@@ -56,7 +56,9 @@ from cst_bayes.options.option import OptionSet, add_negative, can_initiate, in_g
 
 __all__ = ["Task", "AgentConfig", "Agent", "EpisodeResult", "make_agent",
            "episode", "episode_init", "episode_step", "episode_running", "episode_result",
-           "batch_episode", "egreedy", "available", "option_features"]
+           "batch_episode", "EpisodeRecord", "run_episodes", "advance", "restart", "egreedy",
+           "available",
+           "option_features"]
 
 
 class Task(NamedTuple):
@@ -335,6 +337,21 @@ def episode(task: Task, cfg: AgentConfig, agent: Agent, key, record: bool = Fals
     return episode_result(cfg, out, record)
 
 
+def _step_where(task: Task, cfg: AgentConfig, c: dict[str, Any], go) -> dict[str, Any]:
+    """One step of an episode state where ``go`` (a traced bool) holds, else ``c`` unchanged;
+    a recorded ``path`` gets the step's observation in place, in row ``t`` (a state left
+    unchanged writes its own row ``t`` again, which already holds that observation)."""
+    observe = task.observe or task.features
+    c = dict(c)
+    path = c.pop("path", None)
+    new = episode_step(task, cfg, c, record=False)
+    out = jax.tree.map(lambda n, o: jnp.where(go, n, o), new, c)
+    if path is not None:
+        row = jnp.where(go, observe(new["env"]), observe(c["env"]))
+        out["path"] = jax.lax.dynamic_update_slice(path, row[None, :], (out["t"], 0))
+    return out
+
+
 def batch_episode(task: Task, cfg: AgentConfig, agents: Agent, keys, record: bool = False
                   ) -> EpisodeResult:
     """One episode of each of ``B`` agents (a batch: every leaf of ``agents`` and ``keys``
@@ -348,21 +365,135 @@ def batch_episode(task: Task, cfg: AgentConfig, agents: Agent, keys, record: boo
     the next observation for a running run, for a finished run its own row ``t`` again (which
     already holds that observation).
     """
-    observe = task.observe or task.features
     init = jax.vmap(lambda a, k: episode_init(task, cfg, a, k, record))(agents, keys)
 
     def one(c):
-        running = episode_running(cfg, c)
-        path = c.pop("path", None)
-        new = episode_step(task, cfg, c, record=False)
-        out = jax.tree.map(lambda n, o: jnp.where(running, n, o), new, c)
-        if path is not None:
-            row = jnp.where(running, observe(new["env"]), observe(c["env"]))
-            out["path"] = jax.lax.dynamic_update_slice(path, row[None, :], (out["t"], 0))
-        return out
+        return _step_where(task, cfg, c, episode_running(cfg, c))
 
     def cond(c):
         return jnp.any(jax.vmap(lambda x: episode_running(cfg, x))(c))
 
     out = jax.lax.while_loop(cond, jax.vmap(one), init)
     return jax.vmap(lambda o: episode_result(cfg, o, record))(out)
+
+
+class EpisodeRecord(NamedTuple):
+    """The outcomes of ``E`` episodes of ``B`` runs (:func:`run_episodes`), each ``(B, E)``:
+    the return, the steps taken and whether the task ended (not the step cap)."""
+
+    ret: jax.Array
+    steps: jax.Array
+    done: jax.Array
+
+
+def run_episodes(task: Task, cfg: AgentConfig, agents: Agent, base_key, run_ids, episodes: int,
+                 on_episode: Callable[[jax.Array], None] | None = None,
+                 at_episode: Callable[[Agent, jax.Array], Agent] | None = None
+                 ) -> tuple[Agent, EpisodeRecord]:
+    """``episodes`` learning episodes of each of ``B`` runs, back to back: a run starts its next
+    episode as soon as its own has ended, so no run waits for a batch's slowest episode.
+
+    Run ``r`` (its number ``run_ids[r]``) draws episode ``e``'s key from ``fold_in(fold_in(
+    base_key, e), run_ids[r])`` and starts it with the agent its episode ``e - 1`` left, so its
+    episodes are those of :func:`episode` called once per episode with those keys (the tests
+    compare them). Every leaf of ``agents`` has a leading ``B`` axis; ``episodes`` is static.
+
+    The loop steps every run that has episodes left until one of them ends an episode; then
+    the ended runs record their outcomes and start their next episode (:func:`episode_init`),
+    and the stepping resumes, until every run has run ``episodes`` episodes. ``on_episode``, if
+    given, is called on the host (:func:`jax.debug.callback`) after each of those pauses with
+    the ``(B,)`` episodes completed so far. ``at_episode(agent, e)``, if given, prepares one
+    run's agent for its episode ``e`` (a learning-rate schedule) before the episode starts.
+
+    Returns:
+        The agents after their last episode, and an :class:`EpisodeRecord`.
+    """
+    B = run_ids.shape[0]
+    lanes = jnp.arange(B)
+
+    def key_of(e, r):
+        return jax.random.fold_in(jax.random.fold_in(base_key, e), r)
+
+    def start(ag, e, r):
+        if at_episode is not None:
+            ag = at_episode(ag, e)
+        return episode_init(task, cfg, ag, key_of(e, r))
+
+    c0 = jax.vmap(start)(agents, jnp.zeros(B, jnp.int32), run_ids)
+    dt = c0["ret"].dtype
+    rec0 = EpisodeRecord(jnp.zeros((B, episodes), dt), jnp.zeros((B, episodes), jnp.int32),
+                         jnp.zeros((B, episodes), bool))
+
+    def lane_step(c, active):
+        new = episode_step(task, cfg, c)
+        go = active & episode_running(cfg, c)
+        return jax.tree.map(lambda n, o: jnp.where(go, n, o), new, c)
+
+    def stepping(state):
+        c, e, _ = state
+        return jnp.all(jax.vmap(lambda x: episode_running(cfg, x))(c) | (e >= episodes))
+
+    def step_all(state):
+        c, e, rec = state
+        return jax.vmap(lane_step)(c, e < episodes), e, rec
+
+    def pause(state):
+        c, e, rec = jax.lax.while_loop(stepping, step_all, state)
+        ended = (e < episodes) & ~jax.vmap(lambda x: episode_running(cfg, x))(c)
+        at = jnp.minimum(e, episodes - 1)
+
+        def put(table, value):
+            return table.at[lanes, at].set(jnp.where(ended, value, table[lanes, at]))
+
+        rec = EpisodeRecord(put(rec.ret, c["ret"]), put(rec.steps, c["t"].astype(jnp.int32)),
+                            put(rec.done, c["done"]))
+        e2 = e + ended.astype(e.dtype)
+        fresh = jax.vmap(start)(c["agent"], jnp.minimum(e2, episodes - 1), run_ids)
+        again = ended & (e2 < episodes)
+        c = jax.vmap(lambda f, o, g: jax.tree.map(lambda a, b: jnp.where(g, a, b), f, o))(
+            fresh, c, again)
+        if on_episode is not None:
+            jax.debug.callback(on_episode, e2)
+        return c, e2, rec
+
+    c, _, rec = jax.lax.while_loop(lambda s: jnp.any(s[1] < episodes), pause,
+                                   (c0, jnp.zeros(B, jnp.int32), rec0))
+    return c["agent"], rec
+
+
+def advance(task: Task, cfg: AgentConfig, c: dict[str, Any], active, record: bool = False
+            ) -> dict[str, Any]:
+    """Step every ``active`` run of a batch of episode states (a leading ``B`` axis, from
+    ``vmap(episode_init)``) until one of them ends its episode (or none is active); the others
+    are left as they were. With ``record`` each step writes its observation into the run's
+    ``path`` in place, as :func:`batch_episode` does. With :func:`restart` it is the driver of
+    runs whose episodes follow each other without waiting for the batch, when something must
+    happen on the host between one run's episodes (skill chaining's bookkeeping)."""
+
+    def running(x):
+        return jax.vmap(lambda y: episode_running(cfg, y))(x)
+
+    def one(x, go):
+        return _step_where(task, cfg, x, go & episode_running(cfg, x))
+
+    def cond(x):
+        return jnp.any(active) & jnp.all(running(x) | ~active)
+
+    return jax.lax.while_loop(cond, lambda x: jax.vmap(one)(x, active), c)
+
+
+def restart(task: Task, cfg: AgentConfig, c: dict[str, Any], options: OptionSet, keys,
+            learned, again, record: bool = False) -> dict[str, Any]:
+    """The runs of a batch that ended an episode (:func:`advance`): where ``learned``, the
+    run's option set becomes ``options``' (its between-episode learning); where ``again``, the
+    run starts a new episode with ``keys`` (:func:`episode_init`). Other runs are unchanged."""
+
+    def pick(mask, new, old):
+        return jax.vmap(lambda m, n, o: jax.tree.map(lambda a, b: jnp.where(m, a, b), n, o))(
+            mask, new, old)
+
+    agent = c["agent"]
+    agent = agent._replace(options=pick(learned, options, agent.options))
+    fresh = jax.vmap(lambda a, k: episode_init(task, cfg, a, k, record))(agent, keys)
+    c = dict(c, agent=agent)
+    return pick(again, fresh, c)

@@ -5,7 +5,8 @@ An option set is a pytree of ``n_opt`` options over one feature map ``phi`` (``F
 * **initiation set** of option ``o``: ``sigmoid(init_w[o] . phi + init_b[o]) > 1/2``, a logistic
   classifier (the tree skill's, trained on the demonstration data; :func:`add_negative` is the
   only update afterwards, Section 5.2: "only updated incrementally when new negative training
-  examples were received");
+  examples were received"), its step scaled by ``init_rate[o]`` when given (a schedule that
+  lets the set settle, :func:`settling`);
 * **policy**: linear action values ``policy_w[o] @ phi`` (``(A, F)``), greedy (epsilon-greedy
   while learning), learned online by (intra-option) Q-learning on the option's pseudo-reward;
   ``phi`` is the initiation set's features, or, when the option set has boxes
@@ -26,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["OptionSet", "make_options", "initiation_probability", "can_initiate", "in_goal",
-           "add_negative", "local_state", "to_box"]
+           "add_negative", "local_state", "to_box", "settling"]
 
 
 class OptionSet(NamedTuple):
@@ -44,6 +45,7 @@ class OptionSet(NamedTuple):
         box_lo: ``(n_opt, d)`` the lower corner of each policy's state box, or None (the
             policies read the initiation features).
         box_hi: ``(n_opt, d)`` its upper corner (``> box_lo``), or None.
+        init_rate: ``(n_opt,)`` a factor on :func:`add_negative`'s step, or None (1).
     """
 
     init_w: jax.Array
@@ -53,6 +55,7 @@ class OptionSet(NamedTuple):
     gestating: jax.Array
     box_lo: jax.Array | None = None
     box_hi: jax.Array | None = None
+    init_rate: jax.Array | None = None
 
 
 def make_options(init_w, init_b, parent, num_actions: int, policy_w=None,
@@ -131,9 +134,31 @@ def add_negative(opts: OptionSet, o, phi, rate, enabled=True) -> OptionSet:
     exactly ``rate sigmoid(z)`` whatever the basis size (an unnormalised step on 256 Fourier
     features moves ``z`` by ~65 ``rate``: one failure would erase the set around it). It can only
     lower ``z`` at ``phi``: the update shrinks the initiation set there and never adds a
-    positive. ``enabled`` (a traced bool) turns it off.
+    positive. ``enabled`` (a traced bool) turns it off. ``opts.init_rate[o]`` (when given)
+    scales ``rate``.
+
+    At a constant rate the negatives add up without end: each step lowers the score over the
+    whole width of the basis's kernel ``phi(x) . phi(x')``, so failures scattered over a set
+    lower it everywhere, demonstrated states included, until nothing is left.
+    :func:`settling` gives the steps a summable schedule: the total of all later steps is
+    bounded, so the set learns from its early failures and then settles.
     """
     z = opts.init_w[o] @ phi + opts.init_b[o]
+    if opts.init_rate is not None:
+        rate = rate * opts.init_rate[o]
     g = jnp.where(enabled, rate * jax.nn.sigmoid(z) / (phi @ phi + 1.0), 0.0)
     return opts._replace(init_w=opts.init_w.at[o].add(-g * phi),
                          init_b=opts.init_b.at[o].add(-g))
+
+
+def settling(e: float, tau: float, power: int = 1) -> float:
+    """The rate factor ``(tau / (tau + e)) ** power`` of episode ``e`` (from 0).
+
+    ``power = 1`` is a Robbins-Monro schedule (the factors sum to infinity, their squares do
+    not): values learned at ``alpha * settling(e, tau)`` keep learning but average out the
+    noise of their targets, where a constant rate leaves them fluctuating by an amount that
+    grows with the rate. ``power = 2`` is summable: ``sum_e (tau / (tau + e))^2 < tau + 1``,
+    so every later step together weighs less than ``tau + 1`` episodes at the full rate (the
+    initiation sets' schedule: they learn from the first failures, then settle).
+    """
+    return (tau / (tau + e)) ** power

@@ -152,6 +152,15 @@ def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
         D = np.array([[int(r[5]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
                       for e in (1, 2, 3)])
         np.testing.assert_allclose(data["reached"][agent], D.mean(axis=1))
+        S = np.array([[int(r[4]) for r in rows[1:] if r[0] == agent and r[2] == str(e)]
+                      for e in (1, 2, 3)])
+        capped = (S >= 300) & (D == 0)
+        np.testing.assert_allclose(data["capped"][agent], capped.mean(axis=1))
+        assert data["blocks"][agent] == {"1-3": {
+            "return": round(float(R.mean()), 1), "reached": round(float(D.mean()), 3),
+            "capped": round(float(capped.mean()), 3)}}
+        assert data["capped_after_50"][agent] is None       # 3 episodes: none after the 50th
+    assert data["cap"] == 300
     assert (tmp_path / "a" / "figure11.png").stat().st_size > 1000
 
 
@@ -247,3 +256,38 @@ def test_cst_agents_learn(setup):
     late, early = c[:, 10:20].mean(axis=1), c[:, 0:5].mean(axis=1)
     p = stats.ttest_rel(late, early, alternative="greater").pvalue
     assert p < 0.05, (early.mean(), late.mean(), p)
+
+
+@pytest.mark.slow
+def test_runs_back_to_back_in_groups_learn_what_one_batch_learns():
+    """Skill chaining on pynball-rl's easy map, 3 runs x 8 episodes (cap 1000, gestation 2, so
+    that episodes end at different steps and chains grow): one batched call per episode for
+    all runs, against the default, each run's episodes back to back in groups of 2 (the second
+    padded with a copy of run 2, which never steps): the same returns, steps, hole flags,
+    learned skills and final initiation sets. The chain's between-episode update sees each
+    run's recorded path either way."""
+    from importlib import resources
+
+    from cst_bayes.domains.pinball.learning import _groups, learn
+    from cst_bayes.options.chaining import ChainConfig
+
+    assert [g.tolist() for g in _groups(3, 2)] == [[0, 1], [2, 2]]
+    assert [g.tolist() for g in _groups(100, 10)] == [list(range(i, i + 10))
+                                                      for i in range(0, 100, 10)]
+    assert [len(g) for g in _groups(50, 15)] == [13, 13, 13, 13]
+    m = load_map(str(resources.files("pynball_rl") / "configs" / "easy_config.toml"))
+    kw = {"agents": ("skill_chaining",), "runs": 3, "episodes": 8, "trees": [],
+          "pinball_map": m, "seed": 0, "cfg": AGENT._replace(max_steps=1000),
+          "chain": ChainConfig(max_options=4, gestation=2)}
+    one = learn(group=3, back_to_back=False, **kw)
+    grouped = learn(group=2, **kw)
+    for key in ("returns", "steps", "reached"):
+        np.testing.assert_array_equal(one[key]["skill_chaining"], grouped[key]["skill_chaining"])
+    assert one["chains"] == grouped["chains"]
+    for a, b in zip(one["chain_states"]["skill_chaining"],
+                    grouped["chain_states"]["skill_chaining"], strict=True):
+        np.testing.assert_array_equal(a.init_w, b.init_w)
+        np.testing.assert_array_equal(a.gestating, b.gestating)
+    steps = one["steps"]["skill_chaining"]
+    assert len(set(steps.ravel().tolist())) >= 3 and one["reached"]["skill_chaining"].any()
+    assert sum(one["chains"]["skill_chaining"]) > 0

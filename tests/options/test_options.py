@@ -255,3 +255,40 @@ def test_batch_episode_equals_vmapped_episodes(record):
         a_ref, a_new = ref.agent, new.agent
         steps += np.asarray(ref.steps).tolist()
     assert min(steps) < cfg.max_steps and max(steps) == cfg.max_steps  # runs end apart
+
+
+@float64
+def test_runs_back_to_back_equal_one_batched_call_per_episode():
+    """``run_episodes`` (each run starts its next episode as soon as its own ended) gives
+    exactly the returns, steps, end flags and final agents of ``vmap(episode)`` called once per
+    episode with the keys ``fold_in(fold_in(key, e), run)``: 6 runs (numbered 3..8) of the
+    exploring corridor with its two options over 5 episodes, some ending in the goal and some
+    at the cap of 12, so the runs' episodes end at different loop steps. The host callback sees
+    the completed episodes grow to 5 for every run."""
+    from cst_bayes.options.agent import run_episodes
+
+    task = corridor()
+    cfg = AgentConfig(alpha=0.5, option_alpha=0.5, epsilon=0.5, option_epsilon=0.3,
+                      budget=6, max_steps=12, goal_reward=G, lam=0.9, option_lam=0.9)
+    one = make_agent(options_for_corridor(), 2, jnp.ones(N))
+    agents = jax.tree.map(lambda x: jnp.stack([x] * 6), one)
+    base, ids, E = jax.random.PRNGKey(4), jnp.arange(3, 9), 5
+    seen = []
+    final, rec = jax.jit(lambda a, r: run_episodes(
+        task, cfg, a, base, r, E, on_episode=lambda e: seen.append(np.asarray(e))))(agents, ids)
+    jax.block_until_ready(rec)
+    a = agents
+    for e in range(E):
+        keys = jax.vmap(lambda r, e=e: jax.random.fold_in(jax.random.fold_in(base, e), r))(ids)
+        ref = jax.vmap(lambda ag, k: episode(task, cfg, ag, k))(a, keys)
+        np.testing.assert_array_equal(np.asarray(rec.ret[:, e]), np.asarray(ref.ret))
+        np.testing.assert_array_equal(np.asarray(rec.steps[:, e]), np.asarray(ref.steps))
+        np.testing.assert_array_equal(np.asarray(rec.done[:, e]), np.asarray(ref.done))
+        a = ref.agent
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(final), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    steps = np.asarray(rec.steps)
+    assert steps.min() < cfg.max_steps and steps.max() == cfg.max_steps
+    assert len({tuple(row) for row in steps}) > 1          # the runs' episodes end apart
+    assert np.array_equal(seen[-1], np.full(6, E)) and all(
+        np.all(b >= a_) for a_, b in zip(seen, seen[1:], strict=False))

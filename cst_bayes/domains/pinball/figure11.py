@@ -6,6 +6,9 @@
 * ``summary.json``: ``{"runs", "episodes", "agents", "curves": {agent: [mean return per
   episode]}, "ci95": {agent: [half-width]}, "at": {agent: {episode: mean}}, "steps": {agent:
   [mean steps per episode]}, "reached": {agent: [share of runs in the hole per episode]},
+  "cap": the step cap, "capped": {agent: [share of runs whose episode ended at the cap]},
+  "capped_after_50": {agent: that share over every episode after the 50th, or null},
+  "blocks": {agent: {"1-25": {"return", "reached", "capped"}, ...}} (:func:`blocks`),
   "run_ids": "A-B", "of_runs", "trees": {"folder", "skills", "digest"}, "chains": {agent:
   [learned skills per run]}, "settings", "jobs", "code" (:func:`provenance`), "seconds"}``;
 * ``curves.csv``: one row per (agent, run, episode): ``agent, run, episode, return, steps,
@@ -30,10 +33,33 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["REPORT_EPISODES", "load_trees", "ci95", "trees_digest", "provenance", "run_span", "run"]
+__all__ = ["REPORT_EPISODES", "CAP_AFTER", "BLOCK", "blocks", "load_trees",
+           "ci95", "trees_digest", "provenance", "run_span", "run"]
 
-REPORT_EPISODES = (1, 5, 10, 20, 50, 150)
+REPORT_EPISODES = (1, 5, 10, 20, 50, 100, 150)
 """The episodes at which ``summary.json`` reports the curves' values (those within the run)."""
+
+CAP_AFTER = 50
+"""``summary.json``'s ``capped_after_50``: the share of an agent's episodes after this one that
+ended at the step cap (an experiment whose cap does not shape its curves keeps it small)."""
+
+BLOCK = 25
+"""Episodes per block of ``summary.json``'s ``blocks``."""
+
+
+def blocks(returns: np.ndarray, reached: np.ndarray, capped: np.ndarray,
+           size: int = BLOCK) -> dict[str, dict[str, float]]:
+    """Per block of ``size`` episodes (``"1-25"``, ...; the last may be shorter): the mean
+    return, and the shares of episodes that ended in the hole and at the cap, over runs and
+    the block's episodes. Inputs are ``(runs, episodes)``."""
+    out = {}
+    n = returns.shape[1]
+    for lo in range(0, n, size):
+        hi = min(lo + size, n)
+        out[f"{lo + 1}-{hi}"] = {"return": round(float(returns[:, lo:hi].mean()), 1),
+                                 "reached": round(float(np.mean(reached[:, lo:hi])), 3),
+                                 "capped": round(float(np.mean(capped[:, lo:hi])), 3)}
+    return out
 
 
 def run_span(ids: Sequence[int]) -> str:
@@ -145,9 +171,13 @@ def _write(out: Path, summary: dict[str, Any], ids: dict[str, np.ndarray],
     from cst_bayes.output import atomic_write
 
     agents, episodes = summary["agents"], summary["episodes"]
+    cap = int(summary["settings"]["max_steps"])
     curves = {a: returns[a].mean(axis=0) for a in agents}
     share = {a: reached[a].mean(axis=0) for a in agents}
     bands = {a: ci95(returns[a]) for a in agents}
+    capped = {a: (np.asarray(steps[a]) >= cap) & ~np.asarray(reached[a], bool) for a in agents}
+    late = {a: (round(float(capped[a][:, CAP_AFTER:].mean()), 4) if episodes > CAP_AFTER
+                else None) for a in agents}
     summary = {**summary,
                "curves": {a: [round(float(v), 2) for v in curves[a]] for a in agents},
                "ci95": {a: [round(float(v), 2) for v in bands[a]] for a in agents},
@@ -155,7 +185,12 @@ def _write(out: Path, summary: dict[str, Any], ids: dict[str, np.ndarray],
                           if e <= episodes} for a in agents},
                "steps": {a: [round(float(v), 1) for v in steps[a].mean(axis=0)]
                          for a in agents},
-               "reached": {a: [round(float(v), 3) for v in share[a]] for a in agents}}
+               "reached": {a: [round(float(v), 3) for v in share[a]] for a in agents},
+               "cap": cap,
+               "capped": {a: [round(float(v), 3) for v in capped[a].mean(axis=0)]
+                          for a in agents},
+               f"capped_after_{CAP_AFTER}": late,
+               "blocks": {a: blocks(returns[a], reached[a], capped[a]) for a in agents}}
     rows = ["agent,run,episode,return,steps,reached"]
     for a in agents:
         R, S, D = returns[a], steps[a], reached[a]
@@ -333,7 +368,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
             trees and settings); None: all of them.
     """
     from cst_bayes.domains.pinball.experiment import MAP
-    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, learn
+    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, SETTLE, learn
     from cst_bayes.domains.pinball.maps import load_map
     from cst_bayes.domains.pinball.sim import Pinball
     from cst_bayes.errors import ConfigError
@@ -395,6 +430,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         "chains": res["chains"],
         "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
                      "pretrain": episodes if pretrain is None else pretrain,
+                     "cst_settle": list(SETTLE),
                      "seed": seed, "map": MAP, "precision": precision},
         "jobs": jobs, "code": provenance(),
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},

@@ -40,6 +40,13 @@ the hole's reward; initiation-set step 0.5 per new negative; replay at :data:`RE
 demonstrated segment (69) rounded up: every demonstrated execution fits, and a failing option
 hands control back early.
 
+**CST's learning settles** (:data:`SETTLE`): in episode ``e`` the option policies learn at
+``option_alpha * 25 / (25 + e)`` and the initiation sets' negative step is ``negative_rate *
+(100 / (100 + e))^2``. At constant rates the replayed policies, updated on targets that jump
+by the +10,000 bonus between a success and a failure, keep changing their greedy actions, their
+failures keep adding negatives, and the negatives erase the sets (docs/options.md, "Why CST
+drifted, and the fix").
+
 **CST option policies read their own box** (:func:`skill_box`): the same order-3 Fourier basis,
 but over the state rescaled to the bounding box of the skill's demonstrated segment (widened by
 :data:`BOX_PAD` of each range), so a policy's resolution is spent where its skill acts, as each
@@ -67,12 +74,13 @@ from cst_bayes.options import (
     make_options,
 )
 from cst_bayes.options import replay as replay_options
-from cst_bayes.options.agent import batch_episode
+from cst_bayes.options.agent import advance, batch_episode, episode_init, restart, run_episodes
 from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, full_basis, rate_scale
-from cst_bayes.options.option import to_box
+from cst_bayes.options.option import settling, to_box
 
-__all__ = ["ORDER", "AGENT", "REPLAY_ALPHA", "REPLAY_PASSES", "CHAIN", "pinball_task",
+__all__ = ["ORDER", "AGENT", "SETTLE", "PAPER_MAX_STEPS", "REPLAY_ALPHA", "REPLAY_PASSES",
+           "CHAIN", "GROUP", "pinball_task",
            "scale_state", "skill_data", "tree_order",
            "cst_options", "task_replay", "learn", "AGENTS"]
 
@@ -84,6 +92,18 @@ AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     negative_rate=0.5, lam=0.9, option_lam=0.9, intra_option=True,
                     primitives=False)
 """The learners' settings (module docstring)."""
+
+SETTLE = (25.0, 100.0)
+"""CST's learning schedule (:func:`~cst_bayes.options.option.settling`): in episode ``e`` (from
+0) the option policies learn at ``option_alpha * 25 / (25 + e)`` and a new negative moves an
+initiation set by ``negative_rate * (100 / (100 + e))^2`` (module docstring)."""
+
+PAPER_MAX_STEPS = 20_000
+"""The step cap of the paper's setting (``cst-bayes pinball learn --paper``): Figure 11's
+returns reach about -18 x 10^4, so the paper's baselines ran episodes of tens of thousands of
+steps, and a cap that binds in most episodes keeps the baselines from ever solving the task
+(docs/options.md measures the share of episodes that end at the cap; ``summary.json`` records
+it per agent and episode)."""
 
 REPLAY_ALPHA = 0.01
 """Learning rate of the 10 replay episodes (module docstring)."""
@@ -321,26 +341,204 @@ def _stack(sets):
     return jax.tree.map(lambda *x: jnp.stack(x), *sets)
 
 
+GROUP = 10
+"""Runs learned together in one batched episode: the runs of a call are split into groups of at
+most this many (of equal size; the last padded with copies of its last run, whose results are
+dropped), each group's episodes one call of the same compiled function. A CST run's option
+values and traces are ``2 x 9 x 5 x 256`` float32 numbers (92 KB): 10 runs fit the 8 MB L3
+cache of the 2-core machines, 100 do not. Side by side (``benchmarks/bench_options.py``) the
+step cost the same as one batch of 100 within the machines' run-to-run noise (1.03x and 0.77x
+in two runs on one core, 1.61x and 0.80x on two). A run's results do not depend on its group
+(the runs are independent)."""
+
+
+def _groups(runs: int, size: int = GROUP) -> list[np.ndarray]:
+    """Index arrays of ``ceil(runs / size)`` groups of equal length (the last padded by
+    repeating its last run)."""
+    n = -(-runs // size)
+    width = -(-runs // n)
+    out = []
+    for g in range(n):
+        idx = np.arange(g * width, min((g + 1) * width, runs))
+        out.append(np.concatenate([idx, np.full(width - len(idx), idx[-1])]))
+    return out
+
+
+def _settler(settle: tuple[float, float]):
+    """``prepare(agent, e) -> agent``: the agent with episode ``e``'s rates of the schedule
+    ``settle = (tau_policy, tau_sets)``: option-policy rates ``scale * settling(e, tau_policy)``
+    (the policies' basis has the top level's coefficients, so ``scale`` is their factors too)
+    and negative steps ``settling(e, tau_sets, 2)`` (:func:`~cst_bayes.options.option.
+    settling`). Works on one run or a batch (``e`` a scalar, traced or not)."""
+
+    def prepare(agent, e):
+        opts = agent.options
+        return agent._replace(
+            option_scale=agent.scale * settling(e, settle[0]),
+            options=opts._replace(init_rate=jnp.ones_like(opts.init_b)
+                                  * settling(e, settle[1], 2)))
+
+    return prepare
+
+
+def _free_running(task, cfg, agent, name, runs, episodes, seed, progress, first_run, group,
+                  prepare=None):
+    """:func:`_episodes` for agents with nothing to do between episodes: each group's runs run
+    all their episodes back to back in one call (:func:`~cst_bayes.options.agent.run_episodes`),
+    so a run never waits for another's episode to end; the same episodes as one batched call
+    per episode (the tests compare them)."""
+    key = jax.random.PRNGKey(seed)
+    ids = np.arange(first_run, first_run + runs)
+    groups = _groups(runs, group)
+    completed = np.zeros(runs, int)
+    where = {"lanes": groups[0], "shown": 0}
+
+    def on_episode(e):
+        lanes = where["lanes"]
+        completed[lanes] = np.asarray(e)
+        k = int(completed.sum()) // runs
+        while progress is not None and where["shown"] < k:
+            where["shown"] += 1
+            progress(name, where["shown"], episodes)
+
+    run = jax.jit(lambda ag, r: run_episodes(task, cfg, ag, key, r, episodes,
+                                              on_episode=on_episode, at_episode=prepare))
+    agents, recs = [], []
+    for idx in groups:
+        where["lanes"] = idx
+        ag, rec = run(jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent),
+                      jnp.asarray(ids[idx]))
+        jax.block_until_ready(rec)
+        keep = np.unique(idx, return_index=True)[1]
+        agents.append(jax.tree.map(lambda x, keep=keep: x[keep], ag))
+        recs.append(jax.tree.map(lambda x, keep=keep: np.asarray(x)[keep], rec))
+    agent = jax.tree.map(lambda *xs: jnp.concatenate(xs), *agents)
+    rets = np.concatenate([r.ret for r in recs]).astype(float)
+    steps = np.concatenate([r.steps for r in recs]).astype(int)
+    done = np.concatenate([r.done for r in recs]).astype(bool)
+    return agent, rets, steps, done
+
+
+def _featurizer(C: np.ndarray) -> Callable[[Any], np.ndarray]:
+    """``states (n, 4) -> (n, F)``: the basis of ``C`` over scaled states, one compiled
+    function (float64), for skill chaining's between-episode bookkeeping."""
+    order = _order(C)
+    f = jax.jit(lambda s: full_basis(scale_state(s), order))
+
+    def featurize(x):
+        with jax.enable_x64(True):
+            return np.asarray(f(jnp.asarray(x, float)))
+
+    return featurize
+
+
+def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progress, first_run,
+                           group, C, starts, chain: ChainConfig, states: list[ChainState]):
+    """:func:`_episodes` for skill chaining, each run's episodes back to back: the runs of a
+    group step until one ends an episode (:func:`~cst_bayes.options.agent.advance`); its
+    outcome is recorded, its chain updated from its path (:func:`~cst_bayes.options.chaining.
+    chain_update`, as between batched episodes) and its next episode started
+    (:func:`~cst_bayes.options.agent.restart`) while the others continue where they were. The
+    same episodes as one batched call per episode (the tests compare them)."""
+    featurize = _featurizer(C)
+    key = jax.random.PRNGKey(seed)
+    ids = np.arange(first_run, first_run + runs)
+    key_of = jax.jit(jax.vmap(lambda e, r: jax.random.fold_in(jax.random.fold_in(key, e), r)))
+    init = jax.jit(jax.vmap(lambda a, k: episode_init(task, cfg, a, k, True)))
+    step = jax.jit(lambda c, act: advance(task, cfg, c, act, record=True))
+    again_ = jax.jit(lambda c, o, k, m1, m2: restart(task, cfg, c, o, k, m1, m2, record=True))
+    rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
+    done = np.zeros((runs, episodes), bool)
+    completed = np.zeros(runs, int)
+    shown = 0
+    finals = {}
+    for idx in _groups(runs, group):
+        real = np.zeros(len(idx), bool)
+        real[np.unique(idx, return_index=True)[1]] = True
+        run_ids = jnp.asarray(ids[idx])
+        e = np.zeros(len(idx), int)
+        c = init(jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent),
+                 key_of(jnp.asarray(e), run_ids))
+        active = real.copy()
+        while active.any():
+            c = step(c, jnp.asarray(active))
+            t, fin = np.asarray(c["t"]), np.asarray(c["done"])
+            ended = active & (fin | (t >= cfg.max_steps))
+            if not ended.any():
+                continue
+            opts = c["agent"].options
+            W, b = np.array(opts.init_w), np.array(opts.init_b)
+            P, G = np.array(opts.parent), np.array(opts.gestating)
+            ret = np.asarray(c["ret"])
+            for lane in np.flatnonzero(ended):
+                r = idx[lane]
+                rets[r, e[lane]], steps[r, e[lane]] = ret[lane], t[lane]
+                done[r, e[lane]] = fin[lane]
+                path = np.array(c["path"][lane])    # only the ended run's path leaves
+                path[t[lane] + 1:] = path[t[lane]]
+                st = states[r]
+                chain_update(st, path, int(t[lane]), bool(fin[lane]), featurize, starts, chain,
+                             W[lane], b[lane])
+                W[lane], b[lane], P[lane], G[lane] = st.init_w, st.init_b, st.parent, st.gestating
+            e = e + ended
+            completed[idx[real]] = e[real]
+            active = real & (e < episodes)
+            dt = opts.init_w.dtype
+            new = opts._replace(init_w=jnp.asarray(W, dt), init_b=jnp.asarray(b, dt),
+                                parent=jnp.asarray(P), gestating=jnp.asarray(G))
+            c = again_(c, new, key_of(jnp.asarray(np.minimum(e, episodes - 1)), run_ids),
+                       jnp.asarray(ended), jnp.asarray(ended & active))
+            while progress is not None and shown < int(completed.sum()) // runs:
+                shown += 1
+                progress(name, shown, episodes)
+        for lane in np.flatnonzero(real):
+            finals[int(idx[lane])] = jax.tree.map(lambda x, lane=lane: x[lane], c["agent"])
+    final = jax.tree.map(lambda *xs: jnp.stack(xs), *[finals[r] for r in range(runs)])
+    return final, rets, steps, done
+
+
 def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None,
-              first_run: int = 0):
+              first_run: int = 0, group: int = GROUP, back_to_back: bool = False,
+              settle: tuple[float, float] | None = None):
     """``episodes`` batched episodes of ``runs`` agents; ``after(agent, res) -> agent`` runs
-    between episodes (skill chaining's bookkeeping; it gets the recorded paths).
+    between episodes (skill chaining's bookkeeping; it gets the recorded paths). With
+    ``settle = (tau_policy, tau_sets)``, episode ``e`` scales the option policies' rates by
+    ``settling(e, tau_policy)`` and the initiation sets' negative steps by
+    ``settling(e, tau_sets, 2)`` (:func:`~cst_bayes.options.option.settling`; data, so nothing
+    recompiles).
 
     Run ``r`` (``first_run <= r < first_run + runs``) draws episode ``e``'s key from
     ``fold_in(fold_in(PRNGKey(seed), e), r)``, so a run's episodes do not depend on which other
-    runs share its batch (the runs can be split between processes)."""
+    runs share its batch (the runs can be split between processes). The runs are batched in
+    groups of at most ``group`` (:data:`GROUP`)."""
+    prepare = None if settle is None else _settler(settle)
+    if after is None and back_to_back:
+        return _free_running(task, cfg, agent, name, runs, episodes, seed, progress,
+                             first_run, group, prepare)
     if after is None:
         run = jax.jit(jax.vmap(lambda ag, k: episode(task, cfg, ag, k)))
     else:  # the recorded path: batch_episode writes it in place (faster than vmap)
         run = jax.jit(lambda ag, k: batch_episode(task, cfg, ag, k, record=True))
     key = jax.random.PRNGKey(seed)
     ids = jnp.arange(first_run, first_run + runs)
+    groups = _groups(runs, group)
+    keep = [np.unique(idx, return_index=True)[1] for idx in groups]  # padding dropped
+
+    def join(*xs):
+        return jnp.concatenate([x[k] for x, k in zip(xs, keep, strict=True)])
+
     rets, steps = np.zeros((runs, episodes)), np.zeros((runs, episodes), int)
     done = np.zeros((runs, episodes), bool)
     for e in range(episodes):
         ke = jax.random.fold_in(key, e)
         keys = jax.vmap(lambda r, ke=ke: jax.random.fold_in(ke, r))(ids)
-        res = run(agent, keys)
+        if prepare is not None:
+            agent = prepare(agent, e)
+        parts = []
+        for idx in groups:
+            sel = jnp.asarray(idx)
+            parts.append(run(jax.tree.map(lambda x, sel=sel: x[sel], agent), keys[sel]))
+        res = jax.tree.map(join, *parts)
         agent = res.agent
         rets[:, e] = np.asarray(res.ret)
         steps[:, e] = np.asarray(res.steps)
@@ -355,12 +553,7 @@ def _episodes(task, cfg, agent, name, runs, episodes, seed, progress, after=None
 def _chainer(C, starts, chain: ChainConfig, states: list[ChainState]):
     """The between-episode update of skill-chaining agents (one :class:`ChainState` a run)."""
 
-    order = _order(C)
-    f = jax.jit(lambda s: full_basis(scale_state(s), order))
-
-    def featurize(x):
-        with jax.enable_x64(True):
-            return np.asarray(f(jnp.asarray(x, float)))
+    featurize = _featurizer(C)
 
     def after(agent, res):
         opts = agent.options
@@ -414,7 +607,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           progress: Callable[[str, int, int], None] | None = None,
           replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
           pretrain: int | None = None, precision: str = PRECISION,
-          first_run: int = 0) -> dict[str, Any]:
+          first_run: int = 0, group: int = GROUP, back_to_back: bool = True
+          ) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
     "reached": {name: (runs, episodes) bool, the episode ended in the hole},
     "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
@@ -429,8 +623,13 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     ``max(episodes, pretrain)`` episodes, its curve is the first ``episodes`` and the
     pre-learned agents get its skills (no second pre-training; the ``chains`` count is then
     after ``pretrain`` episodes). The learners run in ``precision``
-    (:data:`PRECISION`).
+    (:data:`PRECISION`), in batches of at most ``group`` runs (:data:`GROUP`); with
+    ``back_to_back`` (the default) each run starts its next episode as soon as its own ended,
+    otherwise each episode is one batched call that waits for the batch's slowest run. The
+    results depend on neither.
     """
+    if group < 1:
+        raise ValueError(f"group must be >= 1, got {group}")
     dt = _dtype(precision)
     task, C = pinball_task(pinball_map, precision=precision)
     scale = rate_scale(C)
@@ -451,9 +650,14 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(_stack([one] * runs), dt))
         if q_init is not None:  # (runs, A, F): the primitive actions' initial values
             agent = agent._replace(q_w=agent.q_w.at[:, :A].set(q_init.astype(dt)))
-        agent, rets, steps, done = _episodes(task, cfg, agent, name, runs, n_ep, seed, prog,
-                                             after=_chainer(C, starts, chain, states),
-                                             first_run=first_run)
+        if back_to_back:
+            agent, rets, steps, done = _chaining_back_to_back(
+                task, cfg, agent, name, runs, n_ep, seed, prog, first_run, group, C, starts,
+                chain, states)
+        else:
+            agent, rets, steps, done = _episodes(task, cfg, agent, name, runs, n_ep, seed,
+                                                 prog, after=_chainer(C, starts, chain, states),
+                                                 first_run=first_run, group=group)
         return agent, rets, steps, done, states
 
     for name in agents:
@@ -506,7 +710,9 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
             agent = jax.vmap(lambda o: make_agent(o, A, scale))(_cast(opts, dt))
             _, rets, steps, done = _episodes(task, cfg, agent, name, runs, episodes, seed,
-                                             progress, first_run=first_run)
+                                             progress, first_run=first_run, group=group,
+                                             back_to_back=back_to_back,
+                                             settle=SETTLE if name == "cst" else None)
         out["returns"][name] = rets
         out["steps"][name] = steps
         out["reached"][name] = done
