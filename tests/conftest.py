@@ -14,6 +14,8 @@ jax.config.update("jax_platforms", "cpu")
 jax.config.update("jax_enable_x64", True)
 _cache = os.path.join(os.path.dirname(__file__), "..", ".jax_cache")
 jax.config.update("jax_compilation_cache_dir", os.path.abspath(_cache))
+# the same cache for the processes the tests start (the CLI, spawned learners, Dask workers)
+os.environ.setdefault("CST_BAYES_CACHE_DIR", os.path.abspath(_cache))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 warnings.filterwarnings("ignore", category=FutureWarning, module="arviz")
 

@@ -56,17 +56,22 @@ def full_basis(x01, order: int) -> jnp.ndarray:
     recurrence ``exp(i (k + 1) t) = exp(i k t) exp(i t)``; the basis is the real part of the
     outer product over the ``d`` variables, first variable slowest (the lexicographic order of
     :func:`coefficients`).
+
+    A NumPy ``x01`` is computed in NumPy on the host (no JAX dispatch, nothing to compile for
+    each new shape: the replay and initiation-set data come in many lengths); anything else in
+    :mod:`jax.numpy`.
     """
-    x01 = jnp.asarray(x01)
+    xp = np if isinstance(x01, np.ndarray) else jnp
+    x01 = xp.asarray(x01)
     if order < 0 or x01.ndim < 1:
         raise ValueError(f"need order >= 0 and x01 of shape (..., d), got order={order}, "
                          f"shape {x01.shape}")
-    t = jnp.pi * x01
-    c1, s1 = jnp.cos(t), jnp.sin(t)
-    re, im = [jnp.ones_like(c1)], [jnp.zeros_like(s1)]
+    t = np.pi * x01
+    c1, s1 = xp.cos(t), xp.sin(t)
+    re, im = [xp.ones_like(c1)], [xp.zeros_like(s1)]
     for _ in range(order):
         re, im = re + [re[-1] * c1 - im[-1] * s1], im + [re[-1] * s1 + im[-1] * c1]
-    re, im = jnp.stack(re, -1), jnp.stack(im, -1)          # (..., d, order + 1)
+    re, im = xp.stack(re, -1), xp.stack(im, -1)          # (..., d, order + 1)
     zr, zi = re[..., 0, :], im[..., 0, :]
     lead = x01.shape[:-1]
     for j in range(1, x01.shape[-1]):

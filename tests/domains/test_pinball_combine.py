@@ -170,11 +170,12 @@ def test_combine_cli(tmp_path, capsys):
 def test_learned_parts_join_to_one_learn(tmp_path):
     """``learn`` of runs 0-2 in one call, and as the parts 0-0 (one process) and 1-2 (two
     processes: run 1 here, run 2 in the second): ``combine`` writes the same curves.csv and
-    curves (2 episodes, cap 100 steps, the fixture tree)."""
+    curves (3 episodes, cap 300 steps, the fixture tree: the episode count and cap of the
+    other learning tests, whose compiled programs this one then shares)."""
     from cst_bayes.domains.pinball.figure11 import run
 
-    kw = {"runs": 3, "episodes": 2, "agents": ("cst", "flat"), "seed": 2, "trees": TREES,
-          "max_steps": 100}
+    kw = {"runs": 3, "episodes": 3, "agents": ("cst", "flat"), "seed": 2, "trees": TREES,
+          "max_steps": 300}
     seen: list[tuple[str, int, int]] = []
     whole = run(tmp_path / "whole", jobs=1, **kw)
     run(tmp_path / "p0", jobs=1, only_runs=(0, 0), **kw)

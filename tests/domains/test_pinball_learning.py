@@ -124,15 +124,16 @@ def test_policy_boxes_hold_their_segments_and_fit_the_demonstrations_better(setu
 @pytest.mark.slow
 def test_learn_writes_its_outputs_and_is_seeded(tmp_path):
     """2 runs x 3 episodes, cap 300 steps: the outputs' shapes, the band's formula, and the
-    same seed giving the same curves (the runs are pure functions of the seed)."""
+    same seed giving the same curves (the runs are pure functions of the seed). One process
+    (``jobs=1``): that two give the same outputs is the next test's claim."""
     from scipy import stats
 
     from cst_bayes.domains.pinball.figure11 import run
 
     a = run(tmp_path / "a", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
-            max_steps=300)
+            max_steps=300, jobs=1)
     b = run(tmp_path / "b", runs=2, episodes=3, agents=("cst", "flat"), seed=3, trees=TREES,
-            max_steps=300)
+            max_steps=300, jobs=1)
     assert a["curves"] == b["curves"]
     data = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert data["runs"] == 2 and len(data["curves"]["cst"]) == 3 and set(data["ci95"]) == {

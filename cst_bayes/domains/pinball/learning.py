@@ -77,7 +77,7 @@ from cst_bayes.options import replay as replay_options
 from cst_bayes.options.agent import advance, batch_episode, episode_init, restart, run_episodes
 from cst_bayes.options.chaining import NEVER, ChainConfig, ChainState, chain_update
 from cst_bayes.options.fourier import coefficients, full_basis, rate_scale
-from cst_bayes.options.option import settling, to_box
+from cst_bayes.options.option import settling
 
 __all__ = ["ORDER", "AGENT", "SETTLE", "PAPER_MAX_STEPS", "REPLAY_ALPHA", "REPLAY_PASSES",
            "CHAIN", "GROUP", "pinball_task",
@@ -189,9 +189,20 @@ def pinball_task(pinball_map, order: int = ORDER, precision: str = PRECISION
                 policy_feats), C
 
 
+def _host_box(states: np.ndarray, lo, hi) -> np.ndarray:
+    """``states`` rescaled so that ``[lo, hi]`` becomes [0, 1], clipped, in NumPy float64
+    (the host twin of :func:`~cst_bayes.options.option.to_box`)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return np.clip((np.asarray(states, float) - lo) / (hi - lo), 0.0, 1.0)
+
+
 def _phi(states: np.ndarray, C: np.ndarray) -> np.ndarray:
-    with jax.enable_x64(True):
-        return np.asarray(full_basis(scale_state(jnp.asarray(states, float)), _order(C)))
+    """The basis at ``states`` scaled by :data:`~.config.RANGES` (as :func:`scale_state`),
+    computed on the host in float64."""
+    from cst_bayes.domains.pinball.config import RANGES
+
+    lo, hi = zip(*RANGES, strict=True)
+    return full_basis(_host_box(states, lo, hi), _order(C))
 
 
 def skill_data(forest, frames: dict[str, Any], sim) -> list[dict[str, Any]]:
@@ -328,9 +339,7 @@ def skill_box(skill: dict[str, Any], pad: float = BOX_PAD) -> tuple[np.ndarray, 
 
 
 def _local_phi(states: np.ndarray, lo, hi, C: np.ndarray) -> np.ndarray:
-    with jax.enable_x64(True):
-        lo_, hi_ = jnp.asarray(lo), jnp.asarray(hi)
-        return np.asarray(full_basis(to_box(jnp.asarray(states, float), lo_, hi_), _order(C)))
+    return full_basis(_host_box(states, lo, hi), _order(C))
 
 
 CHAIN = ChainConfig(max_options=8, gestation=10, window=100, max_negatives=200)
@@ -401,12 +410,16 @@ def _free_running(task, cfg, agent, name, runs, episodes, seed, progress, first_
             where["shown"] += 1
             progress(name, where["shown"], episodes)
 
-    run = jax.jit(lambda ag, r: run_episodes(task, cfg, ag, key, r, episodes,
-                                              on_episode=on_episode, at_episode=prepare))
+    # a host callback keeps the executable out of the persistent compilation cache: only a
+    # caller who watches the progress pays for compiling it in every process
+    # the key is an argument, not a constant of the program, so every seed runs one executable
+    run = jax.jit(lambda ag, k, r: run_episodes(
+        task, cfg, ag, k, r, episodes, on_episode=None if progress is None else on_episode,
+        at_episode=prepare))
     agents, recs = [], []
     for idx in groups:
         where["lanes"] = idx
-        ag, rec = run(jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent),
+        ag, rec = run(jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent), key,
                       jnp.asarray(ids[idx]))
         jax.block_until_ready(rec)
         keep = np.unique(idx, return_index=True)[1]
@@ -443,7 +456,12 @@ def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progres
     featurize = _featurizer(C)
     key = jax.random.PRNGKey(seed)
     ids = np.arange(first_run, first_run + runs)
-    key_of = jax.jit(jax.vmap(lambda e, r: jax.random.fold_in(jax.random.fold_in(key, e), r)))
+    fold = jax.jit(jax.vmap(lambda k, e, r: jax.random.fold_in(jax.random.fold_in(k, e), r),
+                            in_axes=(None, 0, 0)))
+
+    def key_of(e, r):
+        return fold(key, e, r)
+
     init = jax.jit(jax.vmap(lambda a, k: episode_init(task, cfg, a, k, True)))
     step = jax.jit(lambda c, act: advance(task, cfg, c, act, record=True))
     again_ = jax.jit(lambda c, o, k, m1, m2: restart(task, cfg, c, o, k, m1, m2, record=True))
