@@ -292,3 +292,35 @@ def test_runs_back_to_back_in_groups_learn_what_one_batch_learns():
     steps = one["steps"]["skill_chaining"]
     assert len(set(steps.ravel().tolist())) >= 3 and one["reached"]["skill_chaining"].any()
     assert sum(one["chains"]["skill_chaining"]) > 0
+
+
+def test_each_chained_option_settles_on_its_own_age():
+    """Skill chaining's schedule (``_option_rates``): an option created in episode ``b`` learns
+    in episode ``e`` at ``settling(e - b, tau)`` times the basis factors, and takes negative
+    steps of ``settling(e - b, tau_sets, 2)``; one not yet created (born later) is new, at the
+    full rate. Checked against :func:`~cst_bayes.options.option.settling` directly."""
+    from cst_bayes.domains.pinball.learning import SETTLE, _option_rates
+    from cst_bayes.options.option import settling
+
+    born = np.array([[0, 3, 40], [0, 0, 0]], float)
+    e = np.array([30, 5])
+    scale = np.array([1.0, 0.5, 0.25])
+    policy, sets = _option_rates(born, e, scale, SETTLE)
+    assert policy.shape == (2, 3, 1, 3) and sets.shape == (2, 3)
+    for r in range(2):
+        for o in range(3):
+            age = max(e[r] - born[r, o], 0)
+            np.testing.assert_allclose(policy[r, o, 0], settling(age, SETTLE[0]) * scale)
+            np.testing.assert_allclose(sets[r, o], settling(age, SETTLE[1], 2))
+    np.testing.assert_array_equal(policy[0, 2, 0], scale)     # born after episode 30: new
+    assert policy[0, 0, 0, 0] < policy[0, 1, 0, 0] < 1.0       # the older, the slower
+
+
+def test_settled_skill_chaining_needs_runs_back_to_back():
+    from cst_bayes.domains.pinball.learning import learn
+
+    m = load_map("hard_two_starts")
+    with pytest.raises(ValueError, match="back_to_back"):
+        learn(["skill_chaining"], 1, 1, [], m, settled=("skill_chaining",), back_to_back=False)
+    with pytest.raises(ValueError, match="settled"):
+        learn(["flat"], 1, 1, [], m, settled=("flat",))

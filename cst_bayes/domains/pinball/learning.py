@@ -93,6 +93,9 @@ AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     primitives=False)
 """The learners' settings (module docstring)."""
 
+SETTLED = ("cst",)
+"""The agents that learn on the :data:`SETTLE` schedule by default."""
+
 SETTLE = (25.0, 100.0)
 """CST's learning schedule (:func:`~cst_bayes.options.option.settling`): in episode ``e`` (from
 0) the option policies learn at ``option_alpha * 25 / (25 + e)`` and a new negative moves an
@@ -445,15 +448,48 @@ def _featurizer(C: np.ndarray) -> Callable[[Any], np.ndarray]:
     return featurize
 
 
+def _option_rates(born: np.ndarray, e: np.ndarray, scale: np.ndarray,
+                  settle: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Per run and option, the settling factors of an option ``e - born`` episodes old
+    (:func:`~cst_bayes.options.option.settling`): ``(B, n_opt, 1, F)`` policy-rate factors
+    (``scale`` times the schedule) and ``(B, n_opt)`` negative-step factors. ``born`` ``(B,
+    n_opt)`` is the episode in which each option was created, ``e`` ``(B,)`` the run's next
+    episode; an option not yet created counts as new."""
+    age = np.maximum(e[:, None] - born, 0).astype(float)
+    policy = (settle[0] / (settle[0] + age))[:, :, None, None] * np.asarray(scale)[None, None,
+                                                                                  None, :]
+    sets = (settle[1] / (settle[1] + age)) ** 2
+    return policy, sets
+
+
 def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progress, first_run,
-                           group, C, starts, chain: ChainConfig, states: list[ChainState]):
+                           group, C, starts, chain: ChainConfig, states: list[ChainState],
+                           settle: tuple[float, float] | None = None):
     """:func:`_episodes` for skill chaining, each run's episodes back to back: the runs of a
     group step until one ends an episode (:func:`~cst_bayes.options.agent.advance`); its
     outcome is recorded, its chain updated from its path (:func:`~cst_bayes.options.chaining.
     chain_update`, as between batched episodes) and its next episode started
     (:func:`~cst_bayes.options.agent.restart`) while the others continue where they were. The
-    same episodes as one batched call per episode (the tests compare them)."""
+    same episodes as one batched call per episode (the tests compare them).
+
+    With ``settle = (tau_policy, tau_sets)`` each option learns on the schedule of its own
+    age: an option created in episode ``b`` updates its policy at ``option_alpha *
+    settling(e - b, tau_policy)`` and takes negative steps of ``negative_rate * settling(e -
+    b, tau_sets, 2)`` in episode ``e`` (:func:`_option_rates`), so a new option learns at the
+    full rate while older ones settle."""
     featurize = _featurizer(C)
+    n_opt = chain.max_options
+    scale = np.asarray(agent.scale[0])
+    born = np.zeros((runs, n_opt))          # option 0 exists from the first episode
+    seen = np.array([st.created for st in states])
+
+    def with_rates(c, idx, e):
+        policy, sets = _option_rates(born[idx], e, scale, settle)
+        ag = c["agent"]
+        dt = ag.q_w.dtype
+        return dict(c, agent=ag._replace(
+            option_scale=jnp.asarray(policy, dt),
+            options=ag.options._replace(init_rate=jnp.asarray(sets, dt))))
     key = jax.random.PRNGKey(seed)
     ids = np.arange(first_run, first_run + runs)
     fold = jax.jit(jax.vmap(lambda k, e, r: jax.random.fold_in(jax.random.fold_in(k, e), r),
@@ -475,8 +511,10 @@ def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progres
         real[np.unique(idx, return_index=True)[1]] = True
         run_ids = jnp.asarray(ids[idx])
         e = np.zeros(len(idx), int)
-        c = init(jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent),
-                 key_of(jnp.asarray(e), run_ids))
+        ag0 = jax.tree.map(lambda x, idx=idx: x[jnp.asarray(idx)], agent)
+        if settle is not None:
+            ag0 = with_rates({"agent": ag0}, idx, e)["agent"]
+        c = init(ag0, key_of(jnp.asarray(e), run_ids))
         active = real.copy()
         while active.any():
             c = step(c, jnp.asarray(active))
@@ -498,12 +536,18 @@ def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progres
                 chain_update(st, path, int(t[lane]), bool(fin[lane]), featurize, starts, chain,
                              W[lane], b[lane])
                 W[lane], b[lane], P[lane], G[lane] = st.init_w, st.init_b, st.parent, st.gestating
+                if real[lane]:
+                    born[r, seen[r]:st.created] = e[lane] + 1
+                    seen[r] = st.created
             e = e + ended
             completed[idx[real]] = e[real]
             active = real & (e < episodes)
             dt = opts.init_w.dtype
             new = opts._replace(init_w=jnp.asarray(W, dt), init_b=jnp.asarray(b, dt),
                                 parent=jnp.asarray(P), gestating=jnp.asarray(G))
+            if settle is not None:
+                c = with_rates(c, idx, np.minimum(e, episodes - 1))
+                new = new._replace(init_rate=c["agent"].options.init_rate)
             c = again_(c, new, key_of(jnp.asarray(np.minimum(e, episodes - 1)), run_ids),
                        jnp.asarray(ended), jnp.asarray(ended & active))
             while progress is not None and shown < int(completed.sum()) // runs:
@@ -625,8 +669,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
           progress: Callable[[str, int, int], None] | None = None,
           replay_alpha: float | None = None, chain: ChainConfig = CHAIN,
           pretrain: int | None = None, precision: str = PRECISION,
-          first_run: int = 0, group: int = GROUP, back_to_back: bool = True
-          ) -> dict[str, Any]:
+          first_run: int = 0, group: int = GROUP, back_to_back: bool = True,
+          settled: Sequence[str] = SETTLED) -> dict[str, Any]:
     """Learning curves of each agent: ``{"returns": {name: (runs, episodes)}, "steps": ...,
     "reached": {name: (runs, episodes) bool, the episode ended in the hole},
     "seconds": {name: s}, "chains": {name: [learned skills per run]}, "chain_states":
@@ -644,8 +688,14 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
     (:data:`PRECISION`), in batches of at most ``group`` runs (:data:`GROUP`); with
     ``back_to_back`` (the default) each run starts its next episode as soon as its own ended,
     otherwise each episode is one batched call that waits for the batch's slowest run. The
-    results depend on neither.
+    results depend on neither. The agents named in ``settled`` (:data:`SETTLED`) learn on the
+    :data:`SETTLE` schedule; skill chaining's options each on their own age's
+    (:func:`_chaining_back_to_back`), which needs ``back_to_back``.
     """
+    unknown = [a for a in settled if a not in AGENTS or a == "flat"]
+    if unknown:
+        raise ValueError(f"settled: {unknown} have no options to settle; choose from "
+                         f"{[a for a in AGENTS if a != 'flat']}")
     if group < 1:
         raise ValueError(f"group must be >= 1, got {group}")
     dt = _dtype(precision)
@@ -660,7 +710,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                            "chains": {}}
     chained: dict[str, Any] = {}
 
-    def skill_chaining(n_ep, name, prog, q_init=None):
+    def skill_chaining(n_ep, name, prog, q_init=None, settle=None):
         states = [ChainState.start(chain.max_options, F) for _ in range(runs)]
         one = make_options(jnp.zeros((chain.max_options, F)),
                            jnp.full(chain.max_options, NEVER), np.full(chain.max_options, -1),
@@ -671,7 +721,9 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
         if back_to_back:
             agent, rets, steps, done = _chaining_back_to_back(
                 task, cfg, agent, name, runs, n_ep, seed, prog, first_run, group, C, starts,
-                chain, states)
+                chain, states, settle)
+        elif settle is not None:
+            raise ValueError("settled skill chaining needs back_to_back=True")
         else:
             agent, rets, steps, done = _episodes(task, cfg, agent, name, runs, n_ep, seed,
                                                  prog, after=_chainer(C, starts, chain, states),
@@ -693,7 +745,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 # one run serves both when the pre-learned agents need more episodes: its first
                 # `episodes` are exactly a shorter run's (each episode's key is fold_in(seed, e))
                 n = max(episodes, pretrain) if "pre_learned" in agents else episodes
-                agent, rets, steps, done, states = skill_chaining(n, name, progress)
+                agent, rets, steps, done, states = skill_chaining(
+                    n, name, progress, settle=SETTLE if name in settled else None)
                 chained[name] = (n, agent, states)
                 out["returns"][name], out["steps"][name] = rets[:, :episodes], steps[:, :episodes]
                 out["reached"][name] = done[:, :episodes]
@@ -706,7 +759,8 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 # (primitive-action) values, then skill chaining
                 flat_q = [task_replay(t, C, A, cfg) for t in trees]
                 q0 = jnp.stack([flat_q[r % len(flat_q)] for r in run_ids])
-                agent, rets, steps, done, states = skill_chaining(episodes, name, progress, q0)
+                agent, rets, steps, done, states = skill_chaining(
+                    episodes, name, progress, q0, settle=SETTLE if name in settled else None)
                 out["returns"][name], out["steps"][name] = rets, steps
                 out["reached"][name] = done
                 out["chains"][name] = [int(s.learned().sum()) for s in states]
@@ -716,13 +770,14 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
                 if "skill_chaining" in chained and chained["skill_chaining"][0] == pretrain:
                     _, sc_agent, states = chained["skill_chaining"]
                 else:
-                    sc_agent, _, _, _, states = skill_chaining(pretrain, "pre-training",
-                                                               progress)
+                    sc_agent, _, _, _, states = skill_chaining(
+                        pretrain, "pre-training", progress,
+                        settle=SETTLE if "skill_chaining" in settled else None)
                 learned = np.stack([s.learned() for s in states])
                 o = sc_agent.options
                 opts = o._replace(
                     init_b=jnp.where(jnp.asarray(learned), o.init_b, NEVER),
-                    gestating=jnp.zeros_like(o.gestating))
+                    gestating=jnp.zeros_like(o.gestating), init_rate=None)
                 out["chains"][name] = [int(x) for x in learned.sum(axis=1)]
             else:
                 raise ValueError(f"unknown agent {name!r}; choose from {AGENTS}")
@@ -730,7 +785,7 @@ def learn(agents: Sequence[str], runs: int, episodes: int, trees: list[list[dict
             _, rets, steps, done = _episodes(task, cfg, agent, name, runs, episodes, seed,
                                              progress, first_run=first_run, group=group,
                                              back_to_back=back_to_back,
-                                             settle=SETTLE if name == "cst" else None)
+                                             settle=SETTLE if name in settled else None)
         out["returns"][name] = rets
         out["steps"][name] = steps
         out["reached"][name] = done
