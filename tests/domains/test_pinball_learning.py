@@ -279,7 +279,8 @@ def test_runs_back_to_back_in_groups_learn_what_one_batch_learns():
     m = load_map(str(resources.files("pynball_rl") / "configs" / "easy_config.toml"))
     kw = {"agents": ("skill_chaining",), "runs": 3, "episodes": 8, "trees": [],
           "pinball_map": m, "seed": 0, "cfg": AGENT._replace(max_steps=1000),
-          "chain": ChainConfig(max_options=4, gestation=2)}
+          "chain": ChainConfig(max_options=4, gestation=2),
+          "settled": ()}  # the batched driver has no per-option schedule: compare the drivers
     one = learn(group=3, back_to_back=False, **kw)
     grouped = learn(group=2, **kw)
     for key in ("returns", "steps", "reached"):

@@ -368,7 +368,14 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
             trees and settings); None: all of them.
     """
     from cst_bayes.domains.pinball.experiment import MAP
-    from cst_bayes.domains.pinball.learning import AGENT, AGENTS, CHAIN, SETTLE, learn
+    from cst_bayes.domains.pinball.learning import (
+        AGENT,
+        AGENTS,
+        CHAIN,
+        SETTLE,
+        SETTLED,
+        learn,
+    )
     from cst_bayes.domains.pinball.maps import load_map
     from cst_bayes.domains.pinball.sim import Pinball
     from cst_bayes.errors import ConfigError
@@ -430,7 +437,7 @@ def run(out: str | Path, runs: int = 10, episodes: int = 60,
         "chains": res["chains"],
         "settings": {**cfg._asdict(), **{f"chain_{k}": v for k, v in CHAIN._asdict().items()},
                      "pretrain": episodes if pretrain is None else pretrain,
-                     "cst_settle": list(SETTLE),
+                     "settle": list(SETTLE), "settled": list(SETTLED),
                      "seed": seed, "map": MAP, "precision": precision},
         "jobs": jobs, "code": provenance(),
         "seconds": {**{a: round(res["seconds"][a], 1) for a in agents},

@@ -93,8 +93,9 @@ AGENT = AgentConfig(alpha=0.001, option_alpha=0.001, gamma=1.0, epsilon=0.01,
                     primitives=False)
 """The learners' settings (module docstring)."""
 
-SETTLED = ("cst",)
-"""The agents that learn on the :data:`SETTLE` schedule by default."""
+SETTLED = ("cst", "skill_chaining", "pre_learned", "replay_chaining")
+"""The agents that learn on the :data:`SETTLE` schedule by default: every agent with options
+(skill chaining's each on its own age; docs/options.md has the measurements)."""
 
 SETTLE = (25.0, 100.0)
 """CST's learning schedule (:func:`~cst_bayes.options.option.settling`): in episode ``e`` (from
