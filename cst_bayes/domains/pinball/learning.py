@@ -40,12 +40,15 @@ the hole's reward; initiation-set step 0.5 per new negative; replay at :data:`RE
 demonstrated segment (69) rounded up: every demonstrated execution fits, and a failing option
 hands control back early.
 
-**CST's learning settles** (:data:`SETTLE`): in episode ``e`` the option policies learn at
-``option_alpha * 25 / (25 + e)`` and the initiation sets' negative step is ``negative_rate *
-(100 / (100 + e))^2``. At constant rates the replayed policies, updated on targets that jump
-by the +10,000 bonus between a success and a failure, keep changing their greedy actions, their
-failures keep adding negatives, and the negatives erase the sets (docs/options.md, "Why CST
-drifted, and the fix").
+**Option learning settles** (:data:`SETTLE`, for the agents in :data:`SETTLED`): in episode
+``e`` the option policies learn at ``option_alpha * 25 / (25 + e)`` and the initiation sets'
+negative step is ``negative_rate * (100 / (100 + e))^2``; a skill-chaining option counts ``e``
+from the episode it was created in, so a new option learns at the full rate while older ones
+settle. At constant rates the policies, updated on targets that jump by the +10,000 bonus
+between a success and a failure, keep changing their greedy actions, their failures keep adding
+negatives, and the negatives erase the sets: CST drifted down after episode 60, and skill
+chaining reached the hole less often the more skills it had (docs/options.md, "Why CST drifted,
+and the fix" and "The baselines settle too").
 
 **CST option policies read their own box** (:func:`skill_box`): the same order-3 Fourier basis,
 but over the state rescaled to the bounding box of the skill's demonstrated segment (widened by
