@@ -101,9 +101,10 @@ SETTLED = ("cst", "skill_chaining", "pre_learned", "replay_chaining")
 (skill chaining's each on its own age; docs/options.md has the measurements)."""
 
 SETTLE = (25.0, 100.0)
-"""CST's learning schedule (:func:`~cst_bayes.options.option.settling`): in episode ``e`` (from
-0) the option policies learn at ``option_alpha * 25 / (25 + e)`` and a new negative moves an
-initiation set by ``negative_rate * (100 / (100 + e))^2`` (module docstring)."""
+"""The option-learning schedule (:func:`~cst_bayes.options.option.settling`): in episode ``e``
+(from 0; a skill-chaining option's from its creation) the option policies learn at
+``option_alpha * 25 / (25 + e)`` and a new negative moves an initiation set by
+``negative_rate * (100 / (100 + e))^2`` (module docstring)."""
 
 PAPER_MAX_STEPS = 20_000
 """The step cap of the paper's setting (``cst-bayes pinball learn --paper``): Figure 11's
@@ -417,9 +418,9 @@ def _free_running(task, cfg, agent, name, runs, episodes, seed, progress, first_
             where["shown"] += 1
             progress(name, where["shown"], episodes)
 
-    # a host callback keeps the executable out of the persistent compilation cache: only a
-    # caller who watches the progress pays for compiling it in every process
-    # the key is an argument, not a constant of the program, so every seed runs one executable
+    # the progress callback only when progress is watched (a host callback keeps the program
+    # out of the persistent compilation cache), and the key as an argument, not a constant of
+    # the program: every seed and process then shares one cached executable
     run = jax.jit(lambda ag, k, r: run_episodes(
         task, cfg, ag, k, r, episodes, on_episode=None if progress is None else on_episode,
         at_episode=prepare))
@@ -460,10 +461,8 @@ def _option_rates(born: np.ndarray, e: np.ndarray, scale: np.ndarray,
     n_opt)`` is the episode in which each option was created, ``e`` ``(B,)`` the run's next
     episode; an option not yet created counts as new."""
     age = np.maximum(e[:, None] - born, 0).astype(float)
-    policy = (settle[0] / (settle[0] + age))[:, :, None, None] * np.asarray(scale)[None, None,
-                                                                                  None, :]
-    sets = (settle[1] / (settle[1] + age)) ** 2
-    return policy, sets
+    policy = settling(age, settle[0])[:, :, None, None] * np.asarray(scale)[None, None, None, :]
+    return policy, settling(age, settle[1], 2)
 
 
 def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progress, first_run,
@@ -540,9 +539,8 @@ def _chaining_back_to_back(task, cfg, agent, name, runs, episodes, seed, progres
                 chain_update(st, path, int(t[lane]), bool(fin[lane]), featurize, starts, chain,
                              W[lane], b[lane])
                 W[lane], b[lane], P[lane], G[lane] = st.init_w, st.init_b, st.parent, st.gestating
-                if real[lane]:
-                    born[r, seen[r]:st.created] = e[lane] + 1
-                    seen[r] = st.created
+                born[r, seen[r]:st.created] = e[lane] + 1     # options it just created
+                seen[r] = st.created
             e = e + ended
             completed[idx[real]] = e[real]
             active = real & (e < episodes)
