@@ -212,8 +212,8 @@ def test_a_negative_lowers_the_score_at_its_state_by_rate_times_the_probability(
 @pytest.mark.parametrize("d,order", [(1, 0), (1, 4), (2, 3), (4, 3), (3, 5)])
 def test_full_basis_equals_the_cosine_formula(d, order):
     """The product-of-harmonics basis against ``cos(pi C x)`` (Eq. 1), in the same order, at
-    random points and the corners of the unit cube (float64; tolerance: rounding of the
-    ``3 d`` multiplications per function)."""
+    random points and the corners of the unit cube, for JAX and NumPy inputs (float64;
+    tolerance: rounding of the ``3 d`` multiplications per function)."""
     from cst_bayes.options.fourier import coefficients, features, full_basis
 
     rng = np.random.default_rng(d * 10 + order)
@@ -226,6 +226,9 @@ def test_full_basis_equals_the_cosine_formula(d, order):
         np.testing.assert_allclose(got, want, atol=1e-12)
         one = np.asarray(full_basis(jnp.asarray(X[0]), order))  # a single state, (F,)
         np.testing.assert_allclose(one, want[0], atol=1e-12)
+    host = full_basis(X, order)                 # a NumPy input: computed in NumPy
+    assert isinstance(host, np.ndarray) and host.dtype == np.float64
+    np.testing.assert_allclose(host, want, atol=1e-12)
     with pytest.raises(ValueError, match="order"):
         full_basis(np.zeros(2), -1)
 
