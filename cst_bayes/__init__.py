@@ -18,6 +18,7 @@ _EXPORTS = {
     "cst_bayes.distributed.api": ("segment_files",),
     "cst_bayes.errors": ("CSTError", "ConfigError", "DemonstrationError", "MissingExtraError",
                          "PluginError", "SegmentationError"),
+    "cst_bayes.hyperparameters": ("HyperparameterFit", "fit_hyperparameters"),
     "cst_bayes.inference.data": ("SegmentationData",),
     "cst_bayes.inference.score": ("segmentation_log_map",),
     "cst_bayes.plotting": ("plot_chain", "plot_forest", "plot_posterior"),
@@ -34,11 +35,11 @@ _EXPORTS = {
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError",
-    "Demonstration", "DemonstrationError", "MergeConfig", "MissingExtraError", "PluginError",
+    "Demonstration", "DemonstrationError", "HyperparameterFit", "MergeConfig", "MissingExtraError", "PluginError",
     "Segment",
     "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior", "Skill",
     "SkillChain", "SkillForest", "SkillTree", "build_tree", "load_abstraction", "load_model",
-    "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
+    "fit_hyperparameters", "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
     "segment", "segment_many", "segmentation_log_map", "truncated_returns",
     "segment_files"]
 
@@ -78,6 +79,7 @@ if _typing.TYPE_CHECKING:  # for type checkers and IDEs only; nothing is importe
         PluginError,
         SegmentationError,
     )
+    from cst_bayes.hyperparameters import HyperparameterFit, fit_hyperparameters
     from cst_bayes.inference.data import SegmentationData
     from cst_bayes.inference.score import segmentation_log_map
     from cst_bayes.plotting import plot_chain, plot_forest, plot_posterior

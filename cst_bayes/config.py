@@ -270,7 +270,8 @@ class CSTConfig:
     merge: MergeConfig | None = None
 
     def __post_init__(self) -> None:
-        _float("cst", "expected_length", self.expected_length, 1.0, inclusive=True)
+        if not _is_auto(self.expected_length):
+            _float("cst", "expected_length", self.expected_length, 1.0, inclusive=True)
         _int("cst", "max_particles", self.max_particles, 2, MAX_PARTICLES)
         _int("cst", "resample_to", self.resample_to, 1)
         if self.resample_to >= self.max_particles:
@@ -399,8 +400,23 @@ class CSTConfig:
     # -- builders ----------------------------------------------------------------------------
     @property
     def p(self) -> float:
-        """The geometric changepoint probability 1/k."""
+        """The geometric changepoint probability 1/k.
+
+        Raises:
+            ConfigError: ``expected_length`` is ``"auto"`` (resolve the config on data first).
+        """
+        if _is_auto(self.expected_length):
+            raise ConfigError('[cst] expected_length = "auto" is fitted on the data: use the '
+                              "config resolved on the demonstrations (CSTConfig.resolved)")
         return 1.0 / self.expected_length
+
+    @property
+    def auto_options(self) -> tuple[str, ...]:
+        """The options set to ``"auto"``: fitted on the data by :meth:`resolved`
+        (:func:`cst_bayes.fit_hyperparameters`)."""
+        from cst_bayes.hyperparameters import auto_options
+
+        return auto_options(self)
 
     def _model_class(self, table: str):
         from cst_bayes.segment_model import load_model
@@ -432,9 +448,21 @@ class CSTConfig:
             raise ConfigError(f"[{table}] {exc}{extra}") from exc
 
     def _validate_model(self) -> None:
-        self._build("cst", dict(self.model_options), validate=True)
+        self._check_auto()
+        self._build("cst", _placeholders(self.model_options), validate=True)
         if self.merge is not None and self.merge.model_options:
             self._build("merge", self._merge_options(), validate=True)
+
+    def _check_auto(self) -> None:
+        """Only fittable options may be ``"auto"``."""
+        auto = [k for k, v in self.model_options.items() if _is_auto(v)]
+        if not auto:
+            return
+        fittable = self._model_class("cst").fittable
+        bad = [k for k in auto if k not in fittable]
+        if bad:
+            raise ConfigError(f'[cst] {bad[0]} = "auto": model {self.model!r} can fit '
+                              f"{list(fittable) + ['expected_length']} only")
 
     def resolved(self, demos: Sequence[Any] | None = None, merge: bool = False) -> CSTConfig:
         """This config with every setting that a run uses written out.
@@ -462,6 +490,13 @@ class CSTConfig:
         >>> sorted(opts), round(opts["sigma2_v"], 3), opts["beta_v"]
         (['beta_v', 'delta', 'gamma', 'sigma2_v'], 1.099, 1.0)
         """
+        if self.auto_options:
+            if demos is None:
+                raise ConfigError(f"[cst] {', '.join(self.auto_options)} = \"auto\": fitted on "
+                                  "the demonstrations of a run, and none is at hand here")
+            from cst_bayes.hyperparameters import fit_hyperparameters
+
+            return fit_hyperparameters(list(demos), self).config.resolved(demos, merge=merge)
         cls = self._model_class("cst")
         targets = None
         if demos is None:
@@ -553,6 +588,15 @@ class CSTConfig:
             raise DemonstrationError(f"{name}: expected a Demonstration, a pandas DataFrame or "
                                      f"the path of a file, got {type(frame).__name__}")
         return Demonstration(frame, reward=self.reward_column, motor=self.motor_column, name=name)
+
+
+def _is_auto(value: Any) -> bool:
+    return isinstance(value, str) and value == "auto"
+
+
+def _placeholders(options: Mapping[str, Any]) -> dict[str, Any]:
+    """``options`` with every ``"auto"`` replaced by 1.0, to validate the rest."""
+    return {k: 1.0 if _is_auto(v) else v for k, v in options.items()}
 
 
 def as_config(config: CSTConfig | str | Path) -> CSTConfig:

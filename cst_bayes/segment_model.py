@@ -125,6 +125,35 @@ class SegmentModel:
     options: ClassVar[tuple[Option, ...]] = ()
     """The model's options (keys of ``[cst]`` and ``[merge]``), with type, default and meaning."""
 
+    fittable: ClassVar[tuple[str, ...]] = ()
+    """Options (positive reals) that :func:`cst_bayes.fit_hyperparameters` can fit by maximising
+    the marginal likelihood, and that a config may set to ``"auto"``; a model that declares
+    some implements :meth:`with_values`."""
+
+    def with_values(self, values: dict[str, Any]) -> SegmentModel:
+        """A copy of this model with the :attr:`fittable` options in ``values`` replaced.
+
+        The values may be JAX tracers (the fit differentiates the log evidence through them),
+        so the copy skips the validation of :meth:`from_config`. Models without
+        :attr:`fittable` options raise.
+
+        Raises:
+            PluginError: an option that is not fittable is named.
+        """
+        raise PluginError(f"segment model {type(self).__name__} declares no fittable options "
+                          "(SegmentModel.fittable): its hyperparameters cannot be fitted")
+
+    def _copy_with(self, values: dict[str, Any]) -> SegmentModel:
+        """A shallow copy with attributes replaced, after checking ``values`` against
+        :attr:`fittable` (a helper for :meth:`with_values`)."""
+        import copy
+
+        unknown = sorted(set(values) - set(self.fittable))
+        if unknown:
+            raise PluginError(f"segment model {type(self).__name__} cannot fit {unknown}; "
+                              f"fittable: {list(self.fittable)}")
+        return copy.copy(self)
+
     @classmethod
     def documented(cls) -> tuple[Option, ...]:
         """The declared :attr:`options`."""

@@ -122,7 +122,8 @@ class BayesLinear(SegmentModel):
         Option("delta", "float", "1e-4",
                "lambda, the precision of the weight prior: w | sigma^2 ~ N(0, sigma^2 / lambda "
                "I) (Eq. 12; read as a precision, see docs/paper.md). Choose it small against "
-               "(typical weight)^-2.", "> 0"),
+               "(typical weight)^-2. \"auto\" fits it on the data (see sigma2_v).",
+               "> 0, or \"auto\""),
         Option("gamma", "float", "1.0",
                "The discount factor of the returns regressed (Figure 6). 0 regresses the reward "
                "column itself: a plain changepoint problem on that signal.", "in [0, 1]"),
@@ -133,10 +134,13 @@ class BayesLinear(SegmentModel):
                "and v instead. With gamma = 0 and no noise prior, sigma2_v is the robust "
                "estimate of cst_bayes.priors.robust_noise_variance (pooled over the "
                "demonstrations of the call) and beta_v is 1; the values used are written "
-               "into the output's config.", "> 0"),
+               "into the output's config. \"auto\" fits it (and any other option set to "
+               "\"auto\") by maximising the marginal likelihood of the demonstrations "
+               "(cst_bayes.fit_hyperparameters).", "> 0, or \"auto\""),
         Option("beta_v", "float", "required with sigma2_v",
                "The weight of the noise prior, in pseudo-observations: near 0 is flat (the "
-               "paper: 1e-6), larger pins the noise variance near sigma2_v.", "> 0"),
+               "paper: 1e-6), larger pins the noise variance near sigma2_v.",
+               "> 0, or \"auto\""),
         Option("u", "float", "none",
                "Inverse-gamma scale of the noise prior, instead of sigma2_v and beta_v "
                "(u = beta_v * sigma2_v).", "> 0"),
@@ -144,6 +148,22 @@ class BayesLinear(SegmentModel):
                "Inverse-gamma shape of the noise prior, with u (v = beta_v).", "> 0"),
     )
     OPTIONS = tuple(o.name for o in options)
+    fittable = ("sigma2_v", "beta_v", "delta")
+
+    def with_values(self, values: dict[str, Any]) -> BayesLinear:
+        """A copy with ``sigma2_v``, ``beta_v`` (the noise prior, ``u = beta_v sigma2_v``,
+        ``v = beta_v``) or ``delta`` replaced; the values may be tracers.
+
+        >>> m = BayesLinear(delta=1.0, u=8.0, v=2.0).with_values({"sigma2_v": 3.0})
+        >>> float(m.u), float(m.v), float(m.delta)
+        (6.0, 2.0, 1.0)
+        """
+        out = self._copy_with(values)
+        beta = values.get("beta_v", self.v)
+        sigma2 = values.get("sigma2_v", self.u / self.v)
+        out.u, out.v = beta * sigma2, beta
+        out.delta = values.get("delta", self.delta)
+        return out
 
     @classmethod
     def estimated_options(cls, table: dict[str, Any]) -> tuple[str, ...]:
@@ -228,7 +248,7 @@ signal set gamma = 0, and the noise prior is estimated from the data
         return BayesLinearStats(
             A=jnp.zeros((m, m)),
             P=eye / self.delta,
-            logdet=jnp.asarray(m * np.log(self.delta)),
+            logdet=m * jnp.log(self.delta),
             b=jnp.zeros(m),
             z=jnp.zeros(m),
             tr1=zero,

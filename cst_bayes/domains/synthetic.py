@@ -158,3 +158,40 @@ def piecewise_linear_config(mean_length: float = 150.0, **cst) -> CSTConfig:
     opts = {"delta": 1e-2, "gamma": 0.0, "sigma2_v": 1.0, "beta_v": 1.0}
     kw = {"expected_length": mean_length, "max_particles": 120, "resample_to": 60, **cst}
     return CSTConfig(model_options=opts, reward_column="signal", abstractions=(abstraction,), **kw)
+
+
+def from_prior(
+    T: int, seed: int, sigma2_v: float = 4.0, beta_v: float = 8.0, delta: float = 0.02,
+    expected_length: float = 40.0,
+) -> tuple[pd.DataFrame, list[int]]:
+    """A signal drawn from the changepoint model itself, with known hyperparameters.
+
+    The generative model that the exact posterior inverts (one ``constant`` abstraction,
+    ``gamma = 0``): segment lengths geometric with ``p = 1/expected_length`` (the last one cut
+    at ``T``); in each segment a noise variance ``sigma^2 ~ InvGamma(beta_v / 2, beta_v
+    sigma2_v / 2)`` (footnote 4, :func:`cst_bayes.noise_prior`), a level ``w ~ N(0, sigma^2 /
+    delta)`` and ``y_t = w + N(0, sigma^2)``. The data for testing
+    :func:`cst_bayes.fit_hyperparameters`.
+
+    Returns:
+        ``(frame, changepoints)``: the column ``signal``; the true segment starts after 0.
+    """
+    rng = np.random.default_rng(seed)
+    y = np.empty(T)
+    cps, s = [], 0
+    while s < T:
+        e = min(T, s + int(rng.geometric(1.0 / expected_length)))
+        s2 = beta_v * sigma2_v / rng.chisquare(beta_v)
+        y[s:e] = rng.normal(0.0, np.sqrt(s2 / delta)) + rng.normal(0.0, np.sqrt(s2), e - s)
+        if s > 0:
+            cps.append(s)
+        s = e
+    return pd.DataFrame({"signal": y}), cps
+
+
+def from_prior_config(**cst) -> CSTConfig:
+    """The config of :func:`from_prior`'s model (``gamma = 0``, one constant abstraction); the
+    keys of ``cst`` (numbers or ``"auto"``) go to ``[cst]``."""
+    return CSTConfig.from_settings({"gamma": 0.0, **cst}, reward_column="signal",
+                                   abstractions=({"name": "level", "columns": [],
+                                                  "basis": "constant"},))

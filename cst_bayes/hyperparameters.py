@@ -1,0 +1,411 @@
+"""Empirical-Bayes hyperparameters: the settings that maximise the exact marginal likelihood.
+
+The paper's Discussion (Section 8) finds CST robust to every parameter except the noise prior,
+which "need only be manually set once per domain". The exact posterior already computes what
+setting it needs: the log evidence ``log p(y | theta)`` of a demonstration, summed over every
+segmentation (:mod:`cst_bayes.inference.marginal`). :func:`fit_hyperparameters` maximises it,
+summed over one or several demonstrations, over the chosen hyperparameters ``theta``: the noise
+prior (``sigma2_v``, ``beta_v``), the weight precision ``delta`` and the expected segment length
+``expected_length``.
+
+The search, in the natural logs of the values (every one is a positive scale):
+
+1. **A grid** over wide, data-scaled ranges (:func:`search_ranges`), evaluated in batches in
+   one compiled program. The evidence can have several local maxima in the noise scale (a
+   small ``sigma2_v`` explains the data by many short segments, a large one by a few long
+   ones), so a local method alone could settle on the wrong one; the grid finds the basin.
+2. **L-BFGS-B** (:func:`scipy.optimize.minimize`) from the best grid point, within bounds 100
+   times wider than the grid on each side, with exact gradients from forward-mode
+   differentiation through the forward pass.
+3. **Sharpness**: the Hessian of the log evidence in the log-values at the optimum (central
+   differences of the exact gradient). ``log_sd = sqrt(diag(inv(-H)))`` is the Laplace
+   standard deviation of each log-value under a flat prior on the logs: ``log_sd = 0.1`` means
+   the data pin the value to about 10%. A value at a bound (the evidence still rising there)
+   is reported in ``at_bound``, and its ``log_sd`` is ``inf``.
+
+A config may set any fittable option to ``"auto"``; :meth:`cst_bayes.CSTConfig.resolved` then
+calls this on the demonstrations being segmented and writes the fitted values into the
+resolved config that every output records.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import partial
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cst_bayes.errors import ConfigError, SegmentationError
+from cst_bayes.runtime.precision import float64
+
+__all__ = ["AUTO", "HyperparameterFit", "fit_hyperparameters", "fittable_options",
+           "search_ranges"]
+
+AUTO = "auto"
+"""The config value that asks for a hyperparameter fitted on the data being segmented."""
+
+ENGINE_FITTABLE = ("expected_length",)
+"""Engine keys that can be fitted (``k``, the expected segment length)."""
+
+GRID_POINTS = {1: 17, 2: 9, 3: 5, 4: 4}
+"""Grid points per fitted option, by the number of options (17, 81, 125 and 256 in all)."""
+
+WIDEN = 100.0
+"""The refinement's bounds: the grid's range widened by this factor on each side."""
+
+_BATCH = 8  # grid points per vectorised batch (the statistics are batched when delta is fitted)
+
+
+class HyperparameterFit(NamedTuple):
+    """The result of :func:`fit_hyperparameters`.
+
+    Attributes:
+        values: the fitted values, by option name.
+        log_evidence: the summed log marginal likelihood at ``values``.
+        log_sd: Laplace standard deviation of the natural log of each value (``inf`` at a
+            bound or where the curvature is not negative).
+        hessian: ``(d, d)`` Hessian of the log evidence in the log-values, ``names`` order.
+        names: the fitted options, in order.
+        at_bound: the options whose optimum lies on a bound of the search.
+        start_log_evidence: the log evidence at the config's own values, when it gave them
+            all as numbers (None otherwise): ``log_evidence - start_log_evidence`` is the log
+            Bayes factor of the fit against them.
+        evaluations: how many times the log evidence was evaluated (grid and refinement).
+        config: the config with the fitted values written in (:class:`~cst_bayes.CSTConfig`).
+    """
+
+    values: dict[str, float]
+    log_evidence: float
+    log_sd: dict[str, float]
+    hessian: np.ndarray
+    names: tuple[str, ...]
+    at_bound: tuple[str, ...]
+    start_log_evidence: float | None
+    evaluations: int
+    config: Any
+
+
+def fittable_options(config) -> tuple[str, ...]:
+    """The options of ``config`` that can be fitted: its segment model's
+    :attr:`~cst_bayes.SegmentModel.fittable` and ``expected_length``."""
+    return tuple(config._model_class("cst").fittable) + ENGINE_FITTABLE
+
+
+def auto_options(config) -> tuple[str, ...]:
+    """The options ``config`` sets to ``"auto"``, in a fixed order."""
+    out = [k for k, v in config.model_options.items() if isinstance(v, str) and v == AUTO]
+    if isinstance(config.expected_length, str):
+        out.append("expected_length")
+    order = {k: i for i, k in enumerate(("sigma2_v", "beta_v", "delta", "expected_length"))}
+    return tuple(sorted(out, key=lambda k: (order.get(k, len(order)), k)))
+
+
+def _check_names(config, params: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(params, str):
+        params = (params,)
+    names = tuple(params)
+    allowed = fittable_options(config)
+    if not names:
+        raise ConfigError(f"params is empty: name one or more of {list(allowed)}")
+    bad = [n for n in names if n not in allowed]
+    if bad:
+        raise ConfigError(f"cannot fit {bad} with model {config.model!r}; fittable: "
+                          f"{list(allowed)}")
+    if len(set(names)) != len(names):
+        raise ConfigError(f"params names an option twice: {list(names)}")
+    if len(names) > max(GRID_POINTS):
+        raise ConfigError(f"at most {max(GRID_POINTS)} options at once, got {list(names)}")
+    return names
+
+
+def _targets(config, demos) -> np.ndarray:
+    """Every demonstration's regression targets, pooled: the rewards (``gamma = 0``) or their
+    returns truncated at the demonstration's end (Eq. 13)."""
+    from cst_bayes.returns import truncated_returns
+
+    probe = config.build_model()
+    gamma = float(getattr(probe, "gamma", 0.0))
+    out = []
+    for d in demos:
+        y = np.asarray(probe.targets_of(d), dtype=float)
+        out.append(truncated_returns(y, gamma) if gamma > 0 and y.ndim == 1 else y.ravel())
+    return np.concatenate(out)
+
+
+def search_ranges(names: Sequence[str], targets: np.ndarray, lengths: Sequence[int]
+                  ) -> dict[str, tuple[float, float]]:
+    """The grid's range of each option, from the scale of the data.
+
+    * ``sigma2_v``: ``[1e-6, 10] x var(targets)``: the noise cannot much exceed the targets'
+      whole variance, and six decades below it cover any signal-to-noise ratio in practice;
+    * ``beta_v``: ``[1e-3, 1e3]`` pseudo-observations (from a nearly flat prior on the noise to
+      one that pins every segment's noise near ``sigma2_v``);
+    * ``delta``: ``[1e-6, 1e2] / var(targets)``: a weight standard deviation from ten times the
+      targets' scale down to a tenth of it, at unit feature scale, for a noise variance near
+      the targets' own;
+    * ``expected_length``: ``[2, total steps]``.
+
+    Raises:
+        ConfigError: the targets have no spread, so no scale can be read from them.
+    """
+    var = float(np.var(targets))
+    if not (np.isfinite(var) and var > 0):
+        raise ConfigError("cannot fit hyperparameters: the regression targets of the "
+                          "demonstrations have no spread (constant or non-finite)")
+    table = {"sigma2_v": (1e-6 * var, 10.0 * var), "beta_v": (1e-3, 1e3),
+             "delta": (1e-6 / var, 1e2 / var),
+             "expected_length": (2.0, float(max(3, sum(int(n) for n in lengths))))}
+    return {n: table[n] for n in names}
+
+
+def _start_config(config, names: tuple[str, ...], demos):
+    """``config`` with every ``"auto"`` replaced by a starting value (the middle of the
+    grid's scale), a noise prior in the ``(sigma2_v, beta_v)`` form when one is fitted, and
+    the other half of a half-fitted noise prior estimated from the data (``gamma = 0``)."""
+    from cst_bayes.priors import ESTIMATED_BETA_V, robust_noise_variance
+
+    opts = {k: v for k, v in config.model_options.items() if not (k in names and v == AUTO)}
+    fields: dict[str, Any] = {}
+    rewards = [np.asarray(d.rewards, dtype=float).ravel() for d in demos]
+    pooled = np.concatenate(rewards)
+    scale = float(np.var(pooled)) if np.var(pooled) > 0 else 1.0
+    # any valid value: the grid, not the start, decides where the search begins
+    mid = {"sigma2_v": scale, "beta_v": 1.0, "delta": 1.0 / scale}
+    noise = {"sigma2_v", "beta_v"} & set(names)
+    if noise and "u" in opts and "v" in opts:  # rewrite (u, v) as (sigma2_v, beta_v)
+        u, v = opts.pop("u"), opts.pop("v")
+        opts["sigma2_v"], opts["beta_v"] = float(u) / float(v), float(v)
+    for n in noise:
+        opts[n] = mid[n]
+    other = {"sigma2_v", "beta_v"} - noise
+    if noise and other and other.pop() not in opts:
+        if opts.get("gamma", 1.0) != 0:
+            missing = sorted({"sigma2_v", "beta_v"} - noise)[0]
+            raise ConfigError(f"[cst] {missing} not given: fit it too, or give it (the noise "
+                              "prior needs both sigma2_v and beta_v)")
+        if "beta_v" not in opts:
+            opts["beta_v"] = ESTIMATED_BETA_V
+        else:
+            opts["sigma2_v"] = robust_noise_variance(rewards)
+    if "delta" in names:
+        opts["delta"] = mid["delta"]
+    if "expected_length" in names:
+        fields["expected_length"] = float(np.sqrt(2.0 * max(3, pooled.size)))
+    for k, v in opts.items():
+        if isinstance(v, str) and v == AUTO:
+            raise ConfigError(f"[cst] {k} = \"auto\" but {k} is not among the fitted options "
+                              f"{list(names)}")
+    if isinstance(config.expected_length, str) and "expected_length" not in names:
+        raise ConfigError("[cst] expected_length = \"auto\" but expected_length is not among "
+                          f"the fitted options {list(names)}")
+    return config.replace(model_options=opts, **fields)
+
+
+@float64
+def fit_hyperparameters(
+    demos: Sequence[Any] | Any,
+    config,
+    params: Sequence[str] | None = None,
+    ranges: Mapping[str, tuple[float, float]] | None = None,
+) -> HyperparameterFit:
+    """Fit hyperparameters by maximising the exact log marginal likelihood (empirical Bayes).
+
+    Args:
+        demos: one or several demonstrations (:class:`~cst_bayes.Demonstration`, DataFrames
+            or file paths); their log evidences are summed (they share the hyperparameters).
+        config: a :class:`~cst_bayes.CSTConfig` or the path of a TOML file.
+        params: the options to fit, from :func:`fittable_options` (for ``bayes_linear``:
+            ``sigma2_v``, ``beta_v``, ``delta``, ``expected_length``). Default: the options the
+            config sets to ``"auto"``, else the noise prior ``("sigma2_v", "beta_v")``.
+        ranges: ``{name: (low, high)}`` replacing the data-scaled grid ranges of
+            :func:`search_ranges` for some options.
+
+    Returns:
+        A :class:`HyperparameterFit`; its ``config`` has the fitted values written in.
+
+    Raises:
+        ConfigError: an option cannot be fitted, a range is invalid, or the data have no scale.
+        SegmentationError: no setting of the grid gives a finite evidence (no feasible
+            segmentation).
+
+    Example: a level signal with three segments and unit noise; the noise prior fitted.
+
+    >>> import numpy as np, pandas as pd
+    >>> from cst_bayes import CSTConfig, fit_hyperparameters
+    >>> rng = np.random.default_rng(0)
+    >>> y = np.repeat([0.0, 4.0, -2.0], 100) + rng.normal(0, 1.0, 300)
+    >>> cfg = CSTConfig(model_options={"gamma": 0.0, "delta": 0.01}, expected_length=100.0,
+    ...                 abstractions=({"name": "level", "columns": [], "basis": "constant"},))
+    >>> fit = fit_hyperparameters(pd.DataFrame({"reward": y}), cfg, params=["sigma2_v"])
+    >>> round(fit.values["sigma2_v"], 1)  # noise variance 1; beta_v = 1 from the data estimate
+    1.0
+    """
+    from cst_bayes.config import as_config
+    from cst_bayes.inference.buckets import bucket_length, pad_steps
+
+    config = as_config(config)
+    if not isinstance(demos, list | tuple):
+        demos = [demos]
+    demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
+    if not demos:
+        raise ConfigError("fit_hyperparameters: no demonstrations given")
+    names = _check_names(config, params if params is not None else
+                         (auto_options(config) or ("sigma2_v", "beta_v")))
+    given = {n: _given_value(config, n) for n in names}
+    pre = _start_config(config, names, demos).resolved(demos)
+    targets = _targets(pre, demos)
+    lengths = [d.num_steps for d in demos]
+    box = search_ranges(names, targets, lengths)
+    for n, (lo, hi) in dict(ranges or {}).items():
+        if n not in names:
+            raise ConfigError(f"ranges names {n!r}, which is not fitted ({list(names)})")
+        if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+            raise ConfigError(f"ranges[{n!r}] must be (low, high) with 0 < low < high, "
+                              f"got {(lo, hi)!r}")
+        box[n] = (float(lo), float(hi))
+    lo = np.log([box[n][0] for n in names])
+    hi = np.log([box[n][1] for n in names])
+    wide = np.log(WIDEN)
+    bounds = list(zip(lo - wide, hi + wide, strict=True))
+    if "expected_length" in names:  # k >= 1: p = 1/k is a probability
+        i = names.index("expected_length")
+        bounds[i] = (max(bounds[i][0], 0.0), bounds[i][1])
+
+    model, library = pre.build_model(), pre.build_library()
+    datas, lasts = [], []
+    for d in demos:
+        data = library.prepare(d, model)
+        T = data.phi.shape[0]
+        datas.append(pad_steps(data, bucket_length(T)))
+        lasts.append(T - 1)
+    log_p = float(np.log(pre.p))
+
+    datas, lasts = tuple(datas), jnp.asarray(lasts)
+
+    def value_and_grad(x):
+        return _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
+
+    k = GRID_POINTS[len(names)]
+    axes = [np.linspace(a, b, k) for a, b in zip(lo, hi, strict=True)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(names))
+    start = None
+    if all(v is not None for v in given.values()):
+        start = np.log([given[n] for n in names])
+        points = np.vstack([points, start])
+    values = np.asarray(_grid_values(model, names, jnp.asarray(points), datas, log_p, lasts))
+    evaluations = len(points)
+    if not np.isfinite(values).any():
+        raise SegmentationError("no hyperparameter setting of the search grid gives a "
+                                "finite log evidence: no segmentation of the "
+                                "demonstrations is feasible (check the motor rule)")
+    start_value = float(values[-1]) if start is not None else None
+    x0 = points[int(np.nanargmax(np.where(np.isfinite(values), values, -np.inf)))]
+
+    from scipy.optimize import minimize
+
+    def negative(x):
+        nonlocal evaluations
+        evaluations += 1
+        val, grad = value_and_grad(x)
+        val, grad = float(val), np.asarray(grad, dtype=float)
+        if not np.isfinite(val):
+            return 1e300, np.zeros_like(grad)
+        return -val / scale, -grad / scale
+
+    # L-BFGS-B's first trial step in a fully bounded box is the whole gradient: scaled so
+    # that it is one unit of log-value (a factor e), not a jump to the bounds
+    scale = 1.0
+    scale = max(1.0, float(np.linalg.norm(negative(x0)[1])))
+    res = minimize(negative, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": 200, "ftol": 1e-13, "gtol": 1e-8})
+    x = np.clip(res.x, [b[0] for b in bounds], [b[1] for b in bounds])
+    best = -float(res.fun) * scale
+    if best < float(np.max(values[np.isfinite(values)])):  # never worse than the grid
+        x = x0
+        best = float(np.max(values[np.isfinite(values)]))
+    h = 1e-4
+    cols = []
+    for j in range(len(names)):
+        step = np.zeros(len(names))
+        step[j] = h
+        gp = np.asarray(value_and_grad(jnp.asarray(x + step))[1])
+        gm = np.asarray(value_and_grad(jnp.asarray(x - step))[1])
+        cols.append((gp - gm) / (2 * h))
+    evaluations += 2 * len(names)
+    H = 0.5 * (np.stack(cols, axis=1) + np.stack(cols, axis=0))
+    at_bound = tuple(n for n, xi, (b0, b1) in zip(names, x, bounds, strict=True)
+                     if xi - b0 < 1e-6 or b1 - xi < 1e-6)
+    sd = _laplace_sd(H)
+    log_sd = {n: (float("inf") if n in at_bound else float(s))
+              for n, s in zip(names, sd, strict=True)}
+    fitted = {n: float(np.exp(xi)) for n, xi in zip(names, x, strict=True)}
+    return HyperparameterFit(values=fitted, log_evidence=best, log_sd=log_sd, hessian=H,
+                             names=names, at_bound=at_bound, start_log_evidence=start_value,
+                             evaluations=evaluations, config=with_values(pre, config, fitted))
+
+
+def _total(model, names, x, datas, log_p, lasts):
+    """The log evidence summed over the demonstrations, at log-values ``x``."""
+    from cst_bayes.inference.marginal import log_marginal_from_log_values
+
+    return sum(log_marginal_from_log_values(model, names, x, data, log_p, lasts[i])
+               for i, data in enumerate(datas))
+
+
+@partial(jax.jit, static_argnames=("model", "names"))
+def _grid_values(model, names, points, datas, log_p, lasts):
+    """:func:`_total` at every row of ``points``, vectorised in batches of :data:`_BATCH`."""
+    return jax.lax.map(lambda x: _total(model, names, x, datas, log_p, lasts), points,
+                       batch_size=_BATCH)
+
+
+@partial(jax.jit, static_argnames=("model", "names"))
+def _value_and_grad(model, names, x, datas, log_p, lasts):
+    """:func:`_total` and its gradient, by one forward-mode tangent per option."""
+    def along(v):
+        return jax.jvp(lambda y: _total(model, names, y, datas, log_p, lasts), (x,), (v,))
+
+    val, grad = jax.vmap(along)(jnp.eye(x.shape[0], dtype=x.dtype))
+    return val[0], grad
+
+
+def _given_value(config, name: str) -> float | None:
+    """The numeric value ``config`` gives ``name``, or None (absent or ``"auto"``)."""
+    if name == "expected_length":
+        v = config.expected_length
+    elif name in ("sigma2_v", "beta_v") and "u" in config.model_options \
+            and "v" in config.model_options:
+        u, v0 = config.model_options["u"], config.model_options["v"]
+        v = float(u) / float(v0) if name == "sigma2_v" else v0
+    else:
+        v = config.model_options.get(name)
+    return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
+
+def _laplace_sd(H: np.ndarray) -> np.ndarray:
+    """``sqrt(diag(inv(-H)))``, ``inf`` where ``-H`` is not positive definite."""
+    try:
+        np.linalg.cholesky(-H)
+    except np.linalg.LinAlgError:
+        d = np.diag(H)
+        return np.where(d < 0, 1.0 / np.sqrt(np.abs(np.where(d < 0, d, -1.0))), np.inf)
+    return np.sqrt(np.diag(np.linalg.inv(-H)))
+
+
+def with_values(resolved, original, values: Mapping[str, float]):
+    """The config ``original`` with ``values`` written in: the model options as
+    ``resolved`` completed them (the data estimates and defaults included) and every fitted
+    option replaced; ``expected_length`` as the engine field."""
+    opts = dict(resolved.model_options)
+    fields: dict[str, Any] = {}
+    for n, v in values.items():
+        if n == "expected_length":
+            fields["expected_length"] = float(v)
+        else:
+            opts[n] = float(v)
+    if isinstance(original.expected_length, str) and "expected_length" not in fields:
+        raise ConfigError("expected_length = \"auto\" but it was not fitted")
+    return original.replace(model_options=opts, **fields)
