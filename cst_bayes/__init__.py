@@ -34,14 +34,15 @@ _EXPORTS = {
 }
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = ["Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError",
-    "Demonstration", "DemonstrationError", "HyperparameterFit", "MergeConfig", "MissingExtraError", "PluginError",
-    "Segment",
-    "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior", "Skill",
-    "SkillChain", "SkillForest", "SkillTree", "build_tree", "load_abstraction", "load_model",
-    "fit_hyperparameters", "merge_chain", "noise_prior", "online_filter", "plot_chain", "plot_forest", "plot_posterior",
-    "segment", "segment_many", "segmentation_log_map", "truncated_returns",
-    "segment_files"]
+__all__ = [
+    "Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError", "Demonstration",
+    "DemonstrationError", "HyperparameterFit", "MergeConfig", "MissingExtraError", "PluginError",
+    "Segment", "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior",
+    "Skill", "SkillChain", "SkillForest", "SkillTree", "build_tree", "fit_hyperparameters",
+    "load_abstraction", "load_model", "merge_chain", "noise_prior", "online_filter", "plot_chain",
+    "plot_forest", "plot_posterior", "segment", "segment_files", "segment_many",
+    "segmentation_log_map", "truncated_returns",
+]
 
 
 def __getattr__(name: str) -> _typing.Any:

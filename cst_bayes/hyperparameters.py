@@ -181,11 +181,8 @@ def _start_config(config, names: tuple[str, ...], demos):
     for n in noise:
         opts[n] = mid[n]
     other = {"sigma2_v", "beta_v"} - noise
+    # a config validates only with both halves of the noise prior, or neither with gamma = 0
     if noise and other and other.pop() not in opts:
-        if opts.get("gamma", 1.0) != 0:
-            missing = sorted({"sigma2_v", "beta_v"} - noise)[0]
-            raise ConfigError(f"[cst] {missing} not given: fit it too, or give it (the noise "
-                              "prior needs both sigma2_v and beta_v)")
         if "beta_v" not in opts:
             opts["beta_v"] = ESTIMATED_BETA_V
         else:
@@ -210,6 +207,7 @@ def fit_hyperparameters(
     config,
     params: Sequence[str] | None = None,
     ranges: Mapping[str, tuple[float, float]] | None = None,
+    grid_points: int | None = None,
 ) -> HyperparameterFit:
     """Fit hyperparameters by maximising the exact log marginal likelihood (empirical Bayes).
 
@@ -222,6 +220,8 @@ def fit_hyperparameters(
             config sets to ``"auto"``, else the noise prior ``("sigma2_v", "beta_v")``.
         ranges: ``{name: (low, high)}`` replacing the data-scaled grid ranges of
             :func:`search_ranges` for some options.
+        grid_points: grid points per option (default :data:`GRID_POINTS`, by the number of
+            options); at least 2.
 
     Returns:
         A :class:`HyperparameterFit`; its ``config`` has the fitted values written in.
@@ -266,6 +266,8 @@ def fit_hyperparameters(
             raise ConfigError(f"ranges[{n!r}] must be (low, high) with 0 < low < high, "
                               f"got {(lo, hi)!r}")
         box[n] = (float(lo), float(hi))
+    if grid_points is not None and not (isinstance(grid_points, int) and grid_points >= 2):
+        raise ConfigError(f"grid_points must be a whole number >= 2, got {grid_points!r}")
     lo = np.log([box[n][0] for n in names])
     hi = np.log([box[n][1] for n in names])
     wide = np.log(WIDEN)
@@ -288,7 +290,7 @@ def fit_hyperparameters(
     def value_and_grad(x):
         return _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
 
-    k = GRID_POINTS[len(names)]
+    k = GRID_POINTS[len(names)] if grid_points is None else int(grid_points)
     axes = [np.linspace(a, b, k) for a, b in zip(lo, hi, strict=True)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(names))
     start = None

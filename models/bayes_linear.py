@@ -248,7 +248,7 @@ signal set gamma = 0, and the noise prior is estimated from the data
         return BayesLinearStats(
             A=jnp.zeros((m, m)),
             P=eye / self.delta,
-            logdet=m * jnp.log(self.delta),
+            logdet=m * jnp.log(jnp.asarray(self.delta, dtype=float)),
             b=jnp.zeros(m),
             z=jnp.zeros(m),
             tr1=zero,

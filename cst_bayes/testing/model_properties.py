@@ -24,6 +24,10 @@ Tolerances, and why (float64, eps = 2.2e-16):
   and the block-basis separate evidence: the incremental inverse ``P`` carries a rounding error
   of about ``cond(A + lambda I) * eps`` (about 1e-12 for these sizes with lambda >= 1e-4), and
   the evidence's log-determinants and residuals are sums of about ``n m^2`` terms.
+* 1e-5 (absolute plus relative) between the forward-mode derivative of the evidence in the
+  log of a fittable option and central differences with step 1e-5: the differences'
+  truncation error is about ``h^2`` times the third derivative and their rounding error
+  ``eps |f| / h``, both near 1e-10 here.
 * 1e-6 on the integral of the evidence over the targets (Gauss-Legendre after ``r = tan
   theta``, 300 and 600 nodes per axis): the property runs only where the two resolutions agree
   to 1e-7 (otherwise it is skipped, saying so: tails too heavy or scale too far from 1).
@@ -58,6 +62,8 @@ REL_JIT = 1e-10
 TOL_STATS = 1e-9
 TOL_INTEGRAL = 1e-6
 CONVERGED = 1e-7
+FD_STEP = 1e-5
+TOL_FD = 1e-5
 
 
 def _shape(model) -> tuple[int, ...]:
@@ -463,7 +469,48 @@ _TOL_TEXT = {
     "finite_on_extreme_inputs": "finite",
     "rejects_bad_shapes_and_dtypes": "an error naming the argument",
     "from_config_round_trip": "equal model; evidence exactly equal",
+    "fittable_values_traced": f"traced vs eager {REL_JIT:g} relative; derivatives "
+                              f"{TOL_FD:g} abs + rel of central differences (step {FD_STEP:g})",
 }
+
+
+@float64
+def fittable_values_traced(model, rng) -> str:
+    """``with_values`` takes tracers: the evidence at traced values equals the evidence at the
+    same values given eagerly, and its forward-mode derivative in the log-values matches
+    central differences (:func:`cst_bayes.fit_hyperparameters` relies on both)."""
+    prop = "fittable_values_traced"
+    sizes = _sizes(model)
+    names = tuple(getattr(model, "fittable", ()))
+    if not names:
+        raise CheckSkipped(f"{prop}: the model declares no fittable options")
+    phi, reward = _data(model, rng)
+    x0 = np.log(np.linspace(0.7, 1.9, len(names)))
+
+    @jax.jit
+    def ev(x):
+        fitted = model.with_values({n: jnp.exp(x[i]) for i, n in enumerate(names)})
+        return fitted.log_evidence(fitted.update_many(fitted.init(M), phi, reward),
+                                   jnp.asarray(N, jnp.float64))
+
+    eager = model.with_values({n: float(np.exp(v)) for n, v in zip(names, x0, strict=True)})
+    out = assert_close(prop, sizes, "log_evidence at traced values",
+                       float(ev(jnp.asarray(x0))), _ev(eager, _stats(eager, phi, reward), N),
+                       0.0, REL_JIT)
+    grad = np.asarray(jax.jacfwd(ev)(jnp.asarray(x0)))
+    for i, n in enumerate(names):
+        e = np.zeros(len(names))
+        e[i] = FD_STEP
+        fd = (float(ev(jnp.asarray(x0 + e))) - float(ev(jnp.asarray(x0 - e)))) / (2 * FD_STEP)
+        assert_close(prop, sizes, f"d log_evidence / d log {n}", float(grad[i]), fd, TOL_FD,
+                     TOL_FD)
+    try:
+        model.with_values({"not_an_option": 1.0})
+    except CSTError:
+        pass
+    else:
+        fail(prop, sizes, "with_values({'not_an_option': 1.0}) did not raise")
+    return f"{list(names)}; {out}; derivatives within {TOL_FD:g} of central differences"
 
 
 def model_checks() -> list[Check]:
@@ -471,5 +518,5 @@ def model_checks() -> list[Check]:
     fns = [jit_vmap_no_retrace, incremental_matches_batch, zero_padding_invariance,
            merge_matches_concatenation, separate_matches_block_basis, separate_is_sum,
            evidence_integrates_to_one, finite_on_extreme_inputs, rejects_bad_shapes_and_dtypes,
-           from_config_round_trip]
+           from_config_round_trip, fittable_values_traced]
     return [Check(f.__name__, f, _TOL_TEXT[f.__name__]) for f in fns]
