@@ -14,14 +14,16 @@ The search, in the natural logs of the values (every one is a positive scale):
    one compiled program. The evidence can have several local maxima in the noise scale (a
    small ``sigma2_v`` explains the data by many short segments, a large one by a few long
    ones), so a local method alone could settle on the wrong one; the grid finds the basin.
-2. **L-BFGS-B** (:func:`scipy.optimize.minimize`) from the best grid point, within bounds 100
-   times wider than the grid on each side, with exact gradients from forward-mode
-   differentiation through the forward pass.
-3. **Sharpness**: the Hessian of the log evidence in the log-values at the optimum (central
-   differences of the exact gradient). ``log_sd = sqrt(diag(inv(-H)))`` is the Laplace
-   standard deviation of each log-value under a flat prior on the logs: ``log_sd = 0.1`` means
-   the data pin the value to about 10%. A value at a bound (the evidence still rising there)
-   is reported in ``at_bound``, and its ``log_sd`` is ``inf``.
+2. **A trust region with the exact Hessian** (:func:`scipy.optimize.minimize`,
+   ``trust-constr``) from the best grid point, within bounds 100 times wider than the grid on
+   each side. Gradient and Hessian come from forward-mode differentiation through the forward
+   pass (:mod:`cst_bayes.inference.marginal` says why not reverse mode); the trust region
+   stays robust where the evidence is not concave, and converges in few evaluations.
+3. **Sharpness**: the exact Hessian ``H`` of the log evidence in the log-values at the
+   optimum. ``log_sd = sqrt(diag(inv(-H)))`` is the Laplace standard deviation of each
+   log-value under a flat prior on the logs: ``log_sd = 0.1`` means the data pin the value to
+   about 10%. A value at a bound (the evidence still rising there) is reported in
+   ``at_bound``, and its ``log_sd`` is ``inf``.
 
 A config may set any fittable option to ``"auto"``; :meth:`cst_bayes.CSTConfig.resolved` then
 calls this on the demonstrations being segmented and writes the fitted values into the
@@ -56,7 +58,8 @@ GRID_POINTS = {1: 17, 2: 9, 3: 5, 4: 4}
 WIDEN = 100.0
 """The refinement's bounds: the grid's range widened by this factor on each side."""
 
-_BATCH = 8  # grid points per vectorised batch (the statistics are batched when delta is fitted)
+_BATCH = 8  # grid points per vectorised batch when delta is fitted (the statistics are batched)
+_BATCH_SHARED = 64  # ... and when it is not (the statistics are shared by the batch)
 
 
 class HyperparameterFit(NamedTuple):
@@ -287,9 +290,6 @@ def fit_hyperparameters(
 
     datas, lasts = tuple(datas), jnp.asarray(lasts)
 
-    def value_and_grad(x):
-        return _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
-
     k = GRID_POINTS[len(names)] if grid_points is None else int(grid_points)
     axes = [np.linspace(a, b, k) for a, b in zip(lo, hi, strict=True)]
     points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(names))
@@ -306,38 +306,60 @@ def fit_hyperparameters(
     start_value = float(values[-1]) if start is not None else None
     x0 = points[int(np.nanargmax(np.where(np.isfinite(values), values, -np.inf)))]
 
-    from scipy.optimize import minimize
+    from scipy.optimize import BFGS, Bounds, minimize
 
-    def negative(x):
+    cache: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
+
+    def evaluate(x):
+        """Value, gradient and Hessian at ``x`` (memoised: the optimiser asks for each)."""
         nonlocal evaluations
-        evaluations += 1
-        val, grad = value_and_grad(x)
-        val, grad = float(val), np.asarray(grad, dtype=float)
-        if not np.isfinite(val):
-            return 1e300, np.zeros_like(grad)
-        return -val / scale, -grad / scale
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in cache:
+            evaluations += 1
+            val, grad, hess = _value_grad_hess(model, names, jnp.asarray(x), datas, log_p, lasts)
+            val = float(val)
+            grad, hess = np.asarray(grad, dtype=float), np.asarray(hess, dtype=float)
+            if not (np.isfinite(val) and np.isfinite(grad).all() and np.isfinite(hess).all()):
+                val, grad, hess = -1e300, np.zeros_like(grad), -np.eye(len(grad))
+            cache[key] = (val, grad, 0.5 * (hess + hess.T))
+        return cache[key]
 
-    # L-BFGS-B's first trial step in a fully bounded box is the whole gradient: scaled so
-    # that it is one unit of log-value (a factor e), not a jump to the bounds
-    scale = 1.0
-    scale = max(1.0, float(np.linalg.norm(negative(x0)[1])))
-    res = minimize(negative, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": 200, "ftol": 1e-13, "gtol": 1e-8})
+    gradients: dict[bytes, tuple[float, np.ndarray]] = {}
+
+    def first_order(x):
+        """Value and gradient only (memoised), for fits whose Hessian is costly."""
+        nonlocal evaluations
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in gradients:
+            evaluations += 1
+            val, grad = _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
+            val, grad = float(val), np.asarray(grad, dtype=float)
+            if not (np.isfinite(val) and np.isfinite(grad).all()):
+                val, grad = -1e300, np.zeros_like(grad)
+            gradients[key] = (val, grad)
+        return gradients[key]
+
+    # a trust region in the log-values (initial radius 1: a factor e), robust where the
+    # evidence is not concave. The exact Hessian when the fitted options leave the segments'
+    # statistics alone (then value, gradient and Hessian cost one forward pass); otherwise
+    # its tangents would multiply the statistics' work by d + d^2, and a quasi-Newton
+    # (BFGS) Hessian from the gradients replaces it until the optimum
+    in_statistics = model.statistics_options
+    exact = not set(names) & set(model.fittable if in_statistics is None else in_statistics)
+    source = evaluate if exact else first_order
+    res = minimize(lambda x: -source(x)[0], x0, jac=lambda x: -source(x)[1],
+                   hess=(lambda x: -evaluate(x)[2]) if exact else BFGS(),
+                   method="trust-constr",
+                   bounds=Bounds([b[0] for b in bounds], [b[1] for b in bounds]),
+                   options={"maxiter": 200, "gtol": 1e-8, "xtol": 1e-10})
     x = np.clip(res.x, [b[0] for b in bounds], [b[1] for b in bounds])
-    best = -float(res.fun) * scale
-    if best < float(np.max(values[np.isfinite(values)])):  # never worse than the grid
+    best, _, H = evaluate(x)
+    grid_best = float(np.max(values[np.isfinite(values)]))
+    if best < grid_best:  # never worse than the grid
         x = x0
-        best = float(np.max(values[np.isfinite(values)]))
-    h = 1e-4
-    cols = []
-    for j in range(len(names)):
-        step = np.zeros(len(names))
-        step[j] = h
-        gp = np.asarray(value_and_grad(jnp.asarray(x + step))[1])
-        gm = np.asarray(value_and_grad(jnp.asarray(x - step))[1])
-        cols.append((gp - gm) / (2 * h))
-    evaluations += 2 * len(names)
-    H = 0.5 * (np.stack(cols, axis=1) + np.stack(cols, axis=0))
+        best, _, H = evaluate(x)
     at_bound = tuple(n for n, xi, (b0, b1) in zip(names, x, bounds, strict=True)
                      if xi - b0 < 1e-6 or b1 - xi < 1e-6)
     sd = _laplace_sd(H)
@@ -359,9 +381,10 @@ def _total(model, names, x, datas, log_p, lasts):
 
 @partial(jax.jit, static_argnames=("model", "names"))
 def _grid_values(model, names, points, datas, log_p, lasts):
-    """:func:`_total` at every row of ``points``, vectorised in batches of :data:`_BATCH`."""
+    """:func:`_total` at every row of ``points``, vectorised in batches."""
+    batch = _BATCH if "delta" in names else _BATCH_SHARED
     return jax.lax.map(lambda x: _total(model, names, x, datas, log_p, lasts), points,
-                       batch_size=_BATCH)
+                       batch_size=batch)
 
 
 @partial(jax.jit, static_argnames=("model", "names"))
@@ -372,6 +395,24 @@ def _value_and_grad(model, names, x, datas, log_p, lasts):
 
     val, grad = jax.vmap(along)(jnp.eye(x.shape[0], dtype=x.dtype))
     return val[0], grad
+
+
+@partial(jax.jit, static_argnames=("model", "names"))
+def _value_grad_hess(model, names, x, datas, log_p, lasts):
+    """:func:`_total`, its gradient and its Hessian, all in forward mode (one tangent per
+    option for the gradient, one per pair for the Hessian). Options that do not enter the
+    segments' statistics (the noise prior, ``expected_length``) leave the statistics without
+    tangents, so then the three cost about one forward pass."""
+    eye = jnp.eye(x.shape[0], dtype=x.dtype)
+
+    def grad_and_value(y):
+        val, grad = jax.vmap(
+            lambda v: jax.jvp(lambda z: _total(model, names, z, datas, log_p, lasts),
+                              (y,), (v,)))(eye)
+        return grad, (val[0], grad)
+
+    hess, (val, grad) = jax.jacfwd(grad_and_value, has_aux=True)(x)
+    return val, grad, hess
 
 
 def _given_value(config, name: str) -> float | None:

@@ -130,6 +130,11 @@ class SegmentModel:
     the marginal likelihood, and that a config may set to ``"auto"``; a model that declares
     some implements :meth:`with_values`."""
 
+    statistics_options: ClassVar[tuple[str, ...] | None] = None
+    """The :attr:`fittable` options that :meth:`update` depends on (None: assume all). A fit
+    of the others only leaves the statistics without derivatives, which makes its exact
+    Hessian cheap."""
+
     def with_values(self, values: dict[str, Any]) -> SegmentModel:
         """A copy of this model with the :attr:`fittable` options in ``values`` replaced.
 

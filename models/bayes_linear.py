@@ -149,6 +149,9 @@ class BayesLinear(SegmentModel):
     )
     OPTIONS = tuple(o.name for o in options)
     fittable = ("sigma2_v", "beta_v", "delta")
+    statistics_options = ("delta",)
+    """The fittable options the running statistics depend on (``P`` and ``log|A + lambda
+    I|``); the noise prior enters only the closed form of Eq. 12."""
 
     def with_values(self, values: dict[str, Any]) -> BayesLinear:
         """A copy with ``sigma2_v``, ``beta_v`` (the noise prior, ``u = beta_v sigma2_v``,
