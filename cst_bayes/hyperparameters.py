@@ -58,6 +58,9 @@ GRID_POINTS = {1: 17, 2: 9, 3: 5, 4: 4}
 WIDEN = 100.0
 """The refinement's bounds: the grid's range widened by this factor on each side."""
 
+AT_BOUND = 0.01
+"""An optimum within this distance of a bound, in the natural log (1%), is reported there."""
+
 _BATCH = 8  # grid points per vectorised batch when delta is fitted (the statistics are batched)
 _BATCH_SHARED = 64  # ... and when it is not (the statistics are shared by the batch)
 
@@ -78,6 +81,9 @@ class HyperparameterFit(NamedTuple):
             Bayes factor of the fit against them.
         evaluations: how many times the log evidence was evaluated (grid and refinement).
         config: the config with the fitted values written in (:class:`~cst_bayes.CSTConfig`).
+        grid: ``(points, log_evidence)``: the grid's values ``(n, d)`` (not their logs; the
+            config's own values last when it gave them all) and the log evidence at each
+            ``(n,)``, for plotting the surface.
     """
 
     values: dict[str, float]
@@ -89,6 +95,7 @@ class HyperparameterFit(NamedTuple):
     start_log_evidence: float | None
     evaluations: int
     config: Any
+    grid: tuple[np.ndarray, np.ndarray]
 
 
 def fittable_options(config) -> tuple[str, ...]:
@@ -361,14 +368,15 @@ def fit_hyperparameters(
         x = x0
         best, _, H = evaluate(x)
     at_bound = tuple(n for n, xi, (b0, b1) in zip(names, x, bounds, strict=True)
-                     if xi - b0 < 1e-6 or b1 - xi < 1e-6)
+                     if xi - b0 < AT_BOUND or b1 - xi < AT_BOUND)
     sd = _laplace_sd(H)
     log_sd = {n: (float("inf") if n in at_bound else float(s))
               for n, s in zip(names, sd, strict=True)}
     fitted = {n: float(np.exp(xi)) for n, xi in zip(names, x, strict=True)}
     return HyperparameterFit(values=fitted, log_evidence=best, log_sd=log_sd, hessian=H,
                              names=names, at_bound=at_bound, start_log_evidence=start_value,
-                             evaluations=evaluations, config=with_values(pre, config, fitted))
+                             evaluations=evaluations, config=with_values(pre, config, fitted),
+                             grid=(np.exp(points), values))
 
 
 def _total(model, names, x, datas, log_p, lasts):
