@@ -412,11 +412,13 @@ class CSTConfig:
 
     @property
     def auto_options(self) -> tuple[str, ...]:
-        """The options set to ``"auto"``: fitted on the data by :meth:`resolved`
-        (:func:`cst_bayes.fit_hyperparameters`)."""
-        from cst_bayes.hyperparameters import auto_options
-
-        return auto_options(self)
+        """The options set to ``"auto"``, in a fixed order: fitted on the demonstrations of a
+        run (:func:`cst_bayes.fit_hyperparameters`) before it resolves the config."""
+        out = [k for k, v in self.model_options.items() if _is_auto(v)]
+        if _is_auto(self.expected_length):
+            out.append("expected_length")
+        order = {k: i for i, k in enumerate(("sigma2_v", "beta_v", "delta", "expected_length"))}
+        return tuple(sorted(out, key=lambda k: (order.get(k, len(order)), k)))
 
     def _model_class(self, table: str):
         from cst_bayes.segment_model import load_model
@@ -491,12 +493,11 @@ class CSTConfig:
         (['beta_v', 'delta', 'gamma', 'sigma2_v'], 1.099, 1.0)
         """
         if self.auto_options:
-            if demos is None:
-                raise ConfigError(f"[cst] {', '.join(self.auto_options)} = \"auto\": fitted on "
-                                  "the demonstrations of a run, and none is at hand here")
-            from cst_bayes.hyperparameters import fit_hyperparameters
-
-            return fit_hyperparameters(list(demos), self).config.resolved(demos, merge=merge)
+            where = ("none is at hand here" if demos is None else
+                     "fit them first (cst_bayes.hyperparameters.resolve_auto, which segment "
+                     "and segment_many call)")
+            raise ConfigError(f"[cst] {', '.join(self.auto_options)} = \"auto\": fitted on "
+                              f"the demonstrations of a run, and {where}")
         cls = self._model_class("cst")
         targets = None
         if demos is None:

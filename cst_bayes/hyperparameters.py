@@ -25,9 +25,10 @@ The search, in the natural logs of the values (every one is a positive scale):
    about 10%. A value at a bound (the evidence still rising there) is reported in
    ``at_bound``, and its ``log_sd`` is ``inf``.
 
-A config may set any fittable option to ``"auto"``; :meth:`cst_bayes.CSTConfig.resolved` then
-calls this on the demonstrations being segmented and writes the fitted values into the
-resolved config that every output records.
+A config may set any fittable option to ``"auto"``; :func:`~cst_bayes.segment` and
+:func:`~cst_bayes.segment_many` then fit it on the demonstrations being segmented
+(:func:`resolve_auto`) and write the fitted values into the resolved config that every output
+records.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from cst_bayes.errors import ConfigError, SegmentationError
 from cst_bayes.runtime.precision import float64
 
 __all__ = ["AUTO", "HyperparameterFit", "fit_hyperparameters", "fittable_options",
-           "search_ranges"]
+           "resolve_auto", "search_ranges"]
 
 AUTO = "auto"
 """The config value that asks for a hyperparameter fitted on the data being segmented."""
@@ -104,13 +105,20 @@ def fittable_options(config) -> tuple[str, ...]:
     return tuple(config._model_class("cst").fittable) + ENGINE_FITTABLE
 
 
-def auto_options(config) -> tuple[str, ...]:
-    """The options ``config`` sets to ``"auto"``, in a fixed order."""
-    out = [k for k, v in config.model_options.items() if isinstance(v, str) and v == AUTO]
-    if isinstance(config.expected_length, str):
-        out.append("expected_length")
-    order = {k: i for i, k in enumerate(("sigma2_v", "beta_v", "delta", "expected_length"))}
-    return tuple(sorted(out, key=lambda k: (order.get(k, len(order)), k)))
+def resolve_auto(config, demos: Sequence[Any]):
+    """``config`` with its ``"auto"`` options fitted on ``demos`` (pooled), or ``config`` itself
+    when it has none; what :func:`~cst_bayes.segment` and :func:`~cst_bayes.segment_many` do
+    before they resolve a config.
+
+    >>> from cst_bayes import CSTConfig
+    >>> cfg = CSTConfig(model_options={"gamma": 0.0, "sigma2_v": 1.0, "beta_v": 1.0},
+    ...                 abstractions=({"name": "c", "columns": [], "basis": "constant"},))
+    >>> resolve_auto(cfg, []) is cfg
+    True
+    """
+    if not config.auto_options:
+        return config
+    return fit_hyperparameters(list(demos), config).config
 
 
 def _check_names(config, params: Sequence[str]) -> tuple[str, ...]:
@@ -263,7 +271,7 @@ def fit_hyperparameters(
     if not demos:
         raise ConfigError("fit_hyperparameters: no demonstrations given")
     names = _check_names(config, params if params is not None else
-                         (auto_options(config) or ("sigma2_v", "beta_v")))
+                         (config.auto_options or ("sigma2_v", "beta_v")))
     given = {n: _given_value(config, n) for n in names}
     pre = _start_config(config, names, demos).resolved(demos)
     targets = _targets(pre, demos)

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from test_posterior import _enumerate, _small_problem
 
-from cst_bayes import CSTConfig, fit_hyperparameters, segment
+from cst_bayes import CSTConfig, fit_hyperparameters, segment, segment_many
 from cst_bayes.cli import main
 from cst_bayes.domains.synthetic import from_prior, from_prior_config
 from cst_bayes.errors import ConfigError, PluginError
@@ -128,6 +128,12 @@ def test_auto_in_a_config_is_fitted_and_recorded():
     for name in ("sigma2_v", "beta_v"):
         assert recorded[name] == pytest.approx(fit.values[name], rel=1e-12)
     assert not any(v == "auto" for v in recorded.values())
+    other, _ = from_prior(300, 5, **TRUE)
+    pooled = fit_hyperparameters([frame, other], cfg)
+    chains = segment_many([frame, other], cfg, method="exact")
+    for chain in chains:
+        assert chain.config["cst"]["sigma2_v"] == pytest.approx(pooled.values["sigma2_v"],
+                                                                rel=1e-12)
 
 
 def test_bad_requests_say_what_to_fix(tmp_path):

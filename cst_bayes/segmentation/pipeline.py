@@ -32,6 +32,7 @@ from cst_bayes.abstraction import AbstractionLibrary
 from cst_bayes.config import CSTConfig, as_config
 from cst_bayes.demonstration import Demonstration
 from cst_bayes.errors import ConfigError, CSTError, DemonstrationError
+from cst_bayes.hyperparameters import resolve_auto
 from cst_bayes.inference import online
 from cst_bayes.inference.data import SegmentationData, as_key, stack_padded, with_log_bias
 from cst_bayes.inference.evidence import segment_stats
@@ -226,7 +227,7 @@ def segment(
     _check_method(method)
     config = as_config(config)
     demo = config.demonstration(demo, "demonstration")
-    config = config.resolved([demo], merge=_wants_merge(config, with_merge))
+    config = resolve_auto(config, [demo]).resolved([demo], merge=_wants_merge(config, with_merge))
     library = config.build_library() if library is None else library
     model = config.build_model() if model is None else model
     merge_library, merge_model = _merge_builders(config, library, with_merge)
@@ -264,7 +265,7 @@ def segment_many(
     demos = [config.demonstration(d, f"demonstration-{i}") for i, d in enumerate(demos)]
     if not demos:
         raise DemonstrationError("segment_many: no demonstrations given")
-    config = config.resolved(demos, merge=_wants_merge(config, with_merge))
+    config = resolve_auto(config, demos).resolved(demos, merge=_wants_merge(config, with_merge))
     library, model = config.build_library(), config.build_model()
     merge_library, merge_model = _merge_builders(config, library, with_merge)
     datas = [library.prepare(d, model) for d in demos]
