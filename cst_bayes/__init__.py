@@ -13,6 +13,8 @@ import typing as _typing
 
 _EXPORTS = {
     "cst_bayes.abstraction": ("Abstraction", "AbstractionLibrary", "load_abstraction"),
+    "cst_bayes.timeseries": ("ChangepointResult", "changepoints"),
+    "cst_bayes.estimator": ("ChangepointDetector",),
     "cst_bayes.config": ("CSTConfig", "MergeConfig"),
     "cst_bayes.demonstration": ("Demonstration",),
     "cst_bayes.distributed.api": ("segment_files",),
@@ -35,6 +37,7 @@ _EXPORTS = {
 _WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
+    "ChangepointDetector", "ChangepointResult", "changepoints",
     "Abstraction", "AbstractionLibrary", "CSTConfig", "CSTError", "ConfigError", "Demonstration",
     "DemonstrationError", "HyperparameterFit", "MergeConfig", "MissingExtraError", "PluginError",
     "Segment", "SegmentModel", "SegmentationData", "SegmentationError", "SegmentationPosterior",
@@ -80,6 +83,7 @@ if _typing.TYPE_CHECKING:  # for type checkers and IDEs only; nothing is importe
         PluginError,
         SegmentationError,
     )
+    from cst_bayes.estimator import ChangepointDetector
     from cst_bayes.hyperparameters import HyperparameterFit, fit_hyperparameters
     from cst_bayes.inference.data import SegmentationData
     from cst_bayes.inference.score import segmentation_log_map
@@ -90,6 +94,7 @@ if _typing.TYPE_CHECKING:  # for type checkers and IDEs only; nothing is importe
     from cst_bayes.segmentation.chain import Segment, SkillChain
     from cst_bayes.segmentation.pipeline import segment, segment_many
     from cst_bayes.segmentation.posterior import SegmentationPosterior, online_filter
+    from cst_bayes.timeseries import ChangepointResult, changepoints
     from cst_bayes.trees.build import build_tree, merge_chain
     from cst_bayes.trees.forest import SkillForest, SkillTree
     from cst_bayes.trees.skill import Skill

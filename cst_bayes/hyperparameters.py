@@ -188,10 +188,9 @@ def _start_config(config, names: tuple[str, ...], demos):
     opts = {k: v for k, v in config.model_options.items() if not (k in names and v == AUTO)}
     fields: dict[str, Any] = {}
     rewards = [np.asarray(d.rewards, dtype=float).ravel() for d in demos]
-    pooled = np.concatenate(rewards)
-    scale = float(np.var(pooled)) if np.var(pooled) > 0 else 1.0
-    # any valid value: the grid, not the start, decides where the search begins
-    mid = {"sigma2_v": scale, "beta_v": 1.0, "delta": 1.0 / scale}
+    # any valid value: the grid, not the start, decides where the search begins; constants,
+    # so that every series of a length bucket reuses one compiled fit
+    mid = {"sigma2_v": 1.0, "beta_v": 1.0, "delta": 1.0}
     noise = {"sigma2_v", "beta_v"} & set(names)
     if noise and "u" in opts and "v" in opts:  # rewrite (u, v) as (sigma2_v, beta_v)
         u, v = opts.pop("u"), opts.pop("v")
@@ -208,7 +207,7 @@ def _start_config(config, names: tuple[str, ...], demos):
     if "delta" in names:
         opts["delta"] = mid["delta"]
     if "expected_length" in names:
-        fields["expected_length"] = float(np.sqrt(2.0 * max(3, pooled.size)))
+        fields["expected_length"] = 10.0
     for k, v in opts.items():
         if isinstance(v, str) and v == AUTO:
             raise ConfigError(f"[cst] {k} = \"auto\" but {k} is not among the fitted options "
