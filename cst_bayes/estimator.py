@@ -13,13 +13,14 @@ __all__ = ["ChangepointDetector"]
 
 
 class ChangepointDetector(BaseEstimator):
-    """:func:`changepoints` as a scikit-learn estimator, in ruptures' ``fit(y).predict()`` form.
+    """:func:`~cst_bayes.changepoints` as a scikit-learn estimator, in ruptures' form:
+    ``fit(y).predict()``.
 
     Args:
-        preset: as :func:`changepoints`.
-        method: as :func:`changepoints`.
-        seed: as :func:`changepoints`.
-        overrides: a dict of ``[cst]`` settings, as :func:`changepoints`'s keywords.
+        preset: as :func:`~cst_bayes.changepoints`.
+        method: as :func:`~cst_bayes.changepoints`.
+        seed: as :func:`~cst_bayes.changepoints`.
+        overrides: a dict of ``[cst]`` settings, as :func:`~cst_bayes.changepoints`'s keywords.
 
     Attributes:
         result_: the :class:`ChangepointResult` of the last :meth:`fit`.
@@ -38,9 +39,10 @@ class ChangepointDetector(BaseEstimator):
         self.seed = seed
         self.overrides = overrides
 
-    def fit(self, y: Any, _unused: Any = None) -> ChangepointDetector:
-        """Segment ``y`` (the second argument is ignored, for pipelines)."""
-        self.result_ = changepoints(y, preset=self.preset, method=self.method, seed=self.seed,
+    def fit(self, X: Any, y: Any = None) -> ChangepointDetector:
+        """Segment the series ``X`` (the ``y`` of :func:`~cst_bayes.changepoints`);
+        scikit-learn's ``y`` is ignored: the problem is unsupervised."""
+        self.result_ = changepoints(X, preset=self.preset, method=self.method, seed=self.seed,
                                     **(self.overrides or {}))
         return self
 
@@ -50,6 +52,6 @@ class ChangepointDetector(BaseEstimator):
             raise ConfigError("ChangepointDetector.predict: call fit(y) first")
         return self.result_.breakpoints
 
-    def fit_predict(self, y: Any, _unused: Any = None) -> list[int]:
+    def fit_predict(self, X: Any, y: Any = None) -> list[int]:
         """:meth:`fit` then :meth:`predict`."""
-        return self.fit(y).predict()
+        return self.fit(X).predict()
