@@ -15,6 +15,7 @@ from cst_bayes.abstractions.polynomial import Polynomial
 from cst_bayes.cli import main
 from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.models.mniw import MNIW
+from cst_bayes.models.reward_noise import RewardNoise
 from cst_bayes.testing import (
     CheckSkipped,
     check_abstraction,
@@ -55,6 +56,7 @@ PLUGINS = [
     Polynomial("raw", ["x", "y"], order=2),
     Constant.from_config(Constant.example_config),
     thirdparty.Radial.from_config(thirdparty.Radial.example_config),
+    RewardNoise(**RewardNoise.example_config),
 ]
 
 

@@ -15,6 +15,11 @@ Optional hooks a plugin may declare (the built-ins do):
   ``jax.numpy`` function (it is jitted); without it ``incremental_matches_batch`` is skipped.
 * ``separate_is_sum = True``: Eq. 15 is the sum of the two evidences (no shared parameter);
   then ``separate_is_sum`` checks it, otherwise it is skipped.
+* ``regression_rows(phi, reward) -> (rows, targets)`` with ``rows_log_evidence(rows,
+  targets)``: the independent-noise regression a segment's data amount to, and its evidence
+  computed directly. A model whose merged segments are the union of such rows, but not the
+  statistics of one concatenated sequence (``reward_noise``), declares them; the merge and
+  separate-evidence properties then use the stacked and block-diagonal rows as their oracle.
 
 Tolerances, and why (float64, eps = 2.2e-16):
 
@@ -266,11 +271,34 @@ def _compared(prop, sizes, what, got, want) -> str:
     return f"{out} ({got:.6g} vs {want:.6g})"
 
 
+def _rows_oracle(model, parts, block: bool) -> float:
+    """The evidence of the regression rows of several segments stacked (or block-diagonal),
+    for models that declare ``regression_rows`` and ``rows_log_evidence``."""
+    rows = [model.regression_rows(jnp.asarray(p), jnp.asarray(r)) for p, r in parts]
+    X = [np.asarray(x) for x, _ in rows]
+    y = np.concatenate([np.asarray(t) for _, t in rows])
+    if block:
+        out = np.zeros((sum(len(x) for x in X), sum(x.shape[1] for x in X)))
+        i = j = 0
+        for x in X:
+            out[i:i + len(x), j:j + x.shape[1]] = x
+            i, j = i + len(x), j + x.shape[1]
+        design = out
+    else:
+        design = np.concatenate(X)
+    return float(model.rows_log_evidence(jnp.asarray(design), jnp.asarray(y)))
+
+
 @float64
 def merge_matches_concatenation(model, rng) -> str:
     pa, ra, pb, rb, sizes = _two_segments(model, rng)
     n = len(pa) + len(pb)
     merged = model.merge(_stats(model, pa, ra), _stats(model, pb, rb))
+    if hasattr(model, "regression_rows"):
+        return _compared("merge_matches_concatenation", sizes,
+                         "log_evidence(merge(a, b)) vs the two segments' regression rows "
+                         "stacked", _ev(model, merged, n),
+                         _rows_oracle(model, [(pa, ra), (pb, rb)], block=False))
     joined = _stats(model, np.concatenate([pa, pb]), _joined_rewards(model, ra, rb))
     return _compared("merge_matches_concatenation", sizes,
                      "log_evidence(merge(a, b)) vs the stacked data", _ev(model, merged, n),
@@ -283,6 +311,10 @@ def separate_matches_block_basis(model, rng) -> str:
     n_a, n_b = len(pa), len(pb)
     got = float(model.log_evidence_separate(_stats(model, pa, ra), _stats(model, pb, rb),
                                             jnp.asarray(n_a), jnp.asarray(n_b)))
+    if hasattr(model, "regression_rows"):
+        return _compared("separate_matches_block_basis", sizes,
+                         "log_evidence_separate vs the regression rows on diag(Psi_a, Psi_b)",
+                         got, _rows_oracle(model, [(pa, ra), (pb, rb)], block=True))
     block = np.zeros((n_a + n_b, 2 * M))
     block[:n_a, :M], block[n_a:, M:] = pa, pb
     want = _ev(model, _stats(model, block, _joined_rewards(model, ra, rb)), n_a + n_b)
