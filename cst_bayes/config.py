@@ -96,7 +96,7 @@ def config_keys() -> list[ConfigKey]:
 
     >>> keys = config_keys()
     >>> [k.owner for k in keys if k.table == "cst" and k.name == "sigma2_v"]
-    ['model bayes_linear']
+    ['model bayes_linear', 'model reward_noise']
     """
     from cst_bayes.abstraction import load_abstraction
     from cst_bayes.segment_model import load_model
