@@ -322,38 +322,21 @@ def fit_hyperparameters(
 
     from scipy.optimize import BFGS, Bounds, minimize
 
-    cache: dict[bytes, tuple[float, np.ndarray, np.ndarray]] = {}
+    def second_order(x):
+        val, grad, hess = _value_grad_hess(model, names, jnp.asarray(x), datas, log_p, lasts)
+        val, grad, hess = float(val), np.asarray(grad, float), np.asarray(hess, float)
+        if not (np.isfinite(val) and np.isfinite(grad).all() and np.isfinite(hess).all()):
+            return -1e300, np.zeros_like(grad), -np.eye(len(grad))
+        return val, grad, 0.5 * (hess + hess.T)
 
-    def evaluate(x):
-        """Value, gradient and Hessian at ``x`` (memoised: the optimiser asks for each)."""
-        nonlocal evaluations
-        x = np.asarray(x, dtype=float)
-        key = x.tobytes()
-        if key not in cache:
-            evaluations += 1
-            val, grad, hess = _value_grad_hess(model, names, jnp.asarray(x), datas, log_p, lasts)
-            val = float(val)
-            grad, hess = np.asarray(grad, dtype=float), np.asarray(hess, dtype=float)
-            if not (np.isfinite(val) and np.isfinite(grad).all() and np.isfinite(hess).all()):
-                val, grad, hess = -1e300, np.zeros_like(grad), -np.eye(len(grad))
-            cache[key] = (val, grad, 0.5 * (hess + hess.T))
-        return cache[key]
+    def first_order(x):  # for fits whose Hessian is costly
+        val, grad = _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
+        val, grad = float(val), np.asarray(grad, float)
+        if not (np.isfinite(val) and np.isfinite(grad).all()):
+            return -1e300, np.zeros_like(grad)
+        return val, grad
 
-    gradients: dict[bytes, tuple[float, np.ndarray]] = {}
-
-    def first_order(x):
-        """Value and gradient only (memoised), for fits whose Hessian is costly."""
-        nonlocal evaluations
-        x = np.asarray(x, dtype=float)
-        key = x.tobytes()
-        if key not in gradients:
-            evaluations += 1
-            val, grad = _value_and_grad(model, names, jnp.asarray(x), datas, log_p, lasts)
-            val, grad = float(val), np.asarray(grad, dtype=float)
-            if not (np.isfinite(val) and np.isfinite(grad).all()):
-                val, grad = -1e300, np.zeros_like(grad)
-            gradients[key] = (val, grad)
-        return gradients[key]
+    evaluate, first_order = _memoised(second_order), _memoised(first_order)
 
     # a trust region in the log-values (initial radius 1: a factor e), robust where the
     # evidence is not concave. The exact Hessian when the fitted options leave the segments'
@@ -374,6 +357,7 @@ def fit_hyperparameters(
     if best < grid_best:  # never worse than the grid
         x = x0
         best, _, H = evaluate(x)
+    evaluations += len(evaluate.cache) + len(first_order.cache)
     at_bound = tuple(n for n, xi, (b0, b1) in zip(names, x, bounds, strict=True)
                      if xi - b0 < AT_BOUND or b1 - xi < AT_BOUND)
     sd = _laplace_sd(H)
@@ -384,6 +368,22 @@ def fit_hyperparameters(
                              names=names, at_bound=at_bound, start_log_evidence=start_value,
                              evaluations=evaluations, config=with_values(pre, config, fitted),
                              grid=(np.exp(points), values))
+
+
+def _memoised(compute):
+    """``compute(x)`` cached on the bytes of ``x`` (the optimiser asks for the value, the
+    gradient and the Hessian at one point separately); ``.cache`` holds the results."""
+    cache: dict[bytes, Any] = {}
+
+    def get(x):
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in cache:
+            cache[key] = compute(x)
+        return cache[key]
+
+    get.cache = cache
+    return get
 
 
 def _total(model, names, x, datas, log_p, lasts):
