@@ -150,7 +150,7 @@ class SegmentModel:
 
     def _copy_with(self, values: dict[str, Any]) -> SegmentModel:
         """A shallow copy with attributes replaced, after checking ``values`` against
-        :attr:`fittable` (a helper for :meth:`with_values`)."""
+        :attr:`fittable`, for implementations of :meth:`with_values`."""
         import copy
 
         unknown = sorted(set(values) - set(self.fittable))
