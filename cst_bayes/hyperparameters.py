@@ -180,16 +180,16 @@ def search_ranges(names: Sequence[str], targets: np.ndarray, lengths: Sequence[i
 
 
 def _start_config(config, names: tuple[str, ...], demos):
-    """``config`` with every ``"auto"`` replaced by a starting value (the middle of the
-    grid's scale), a noise prior in the ``(sigma2_v, beta_v)`` form when one is fitted, and
-    the other half of a half-fitted noise prior estimated from the data (``gamma = 0``)."""
+    """``config`` with every fitted option at a fixed placeholder (the grid, built from the
+    data, decides where the search starts), a noise prior in the ``(sigma2_v, beta_v)`` form
+    when one is fitted, and the other half of a half-fitted noise prior estimated from the
+    data (``gamma = 0``)."""
     from cst_bayes.priors import ESTIMATED_BETA_V, robust_noise_variance
 
     opts = {k: v for k, v in config.model_options.items() if not (k in names and v == AUTO)}
     fields: dict[str, Any] = {}
     rewards = [np.asarray(d.rewards, dtype=float).ravel() for d in demos]
-    # any valid value: the grid, not the start, decides where the search begins; constants,
-    # so that every series of a length bucket reuses one compiled fit
+    # constants, so that every series of a length bucket reuses one compiled fit
     mid = {"sigma2_v": 1.0, "beta_v": 1.0, "delta": 1.0}
     noise = {"sigma2_v", "beta_v"} & set(names)
     if noise and "u" in opts and "v" in opts:  # rewrite (u, v) as (sigma2_v, beta_v)
