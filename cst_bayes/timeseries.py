@@ -49,6 +49,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 METHODS = ("exact", "online")
 _TIME = "__time__"
+_STEP = "__step__"
 _ABSTRACTIONS = (
     {"name": "level", "columns": [], "basis": "constant"},
     {"name": "trend", "columns": [_TIME], "basis": "polynomial", "order": 1,
@@ -179,7 +180,8 @@ def _standardised(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return (values - center) / scale, center, scale
 
 
-def _config(preset: str, columns: list[str], overrides: Mapping[str, Any]):
+def _config(preset: str, columns: list[str], overrides: Mapping[str, Any],
+            period: float | None = None, harmonics: int = 2):
     from cst_bayes.config import CSTConfig
 
     if preset not in PRESETS:
@@ -191,25 +193,30 @@ def _config(preset: str, columns: list[str], overrides: Mapping[str, Any]):
             settings.pop(key)
         settings.update(model="mniw", targets=list(columns), nu=float(d + 2), psi=1.0)
     settings.update(overrides)
+    abstractions = list(_ABSTRACTIONS)
+    if period is not None:
+        abstractions.append({"name": "seasonal", "columns": [_STEP], "basis": "seasonal",
+                             "period": period, "harmonics": harmonics})
     return CSTConfig.from_settings(settings, reward_column=columns[0],
-                                   abstractions=_ABSTRACTIONS)
+                                   abstractions=tuple(abstractions))
 
 
-def _segment_table(frame, std, center, scale, segs, delta) -> pd.DataFrame:
-    """Per segment: the posterior-mean fit (ridge with ``delta``, gamma = 0) in input units."""
+def _segment_table(frame, std, scale, center, segs, phi, names, delta) -> pd.DataFrame:
+    """Per segment: the posterior-mean fit (ridge with ``delta``, gamma = 0, on the segment's
+    own features ``phi`` ``(T, Q, m)``) in input units."""
     T = len(frame)
-    t = np.arange(T) / max(T - 1, 1)
     rows = []
     single = frame.shape[1] == 1
     for s, e, name in segs:
-        phi = np.ones((e - s, 1)) if name == "level" else np.c_[np.ones(e - s), t[s:e]]
-        w = np.linalg.solve(phi.T @ phi + delta * np.eye(phi.shape[1]), phi.T @ std[s:e])
-        fitted = (phi @ w) * scale + center  # (n, columns)
+        x = phi[s:e, names.index(name)]
+        w = np.linalg.solve(x.T @ x + delta * np.eye(x.shape[1]), x.T @ std[s:e])
+        fitted = (x @ w) * scale + center  # (n, columns)
         row: dict[str, Any] = {"start": s, "end": e, "n": e - s, "first": frame.index[s],
                                "last": frame.index[e - 1], "model": name}
         for j, col in enumerate(frame.columns):
             tag = "" if single else f"{col}_"
-            slope = 0.0 if name == "level" else float(w[1, j] * scale[j] / max(T - 1, 1))
+            # the trend's coefficient of t in [0, 1], per step; no trend term: 0
+            slope = float(w[1, j] * scale[j] / max(T - 1, 1)) if name == "trend" else 0.0
             row.update({f"{tag}mean": float(fitted[:, j].mean()),
                         f"{tag}value_start": float(fitted[0, j]),
                         f"{tag}value_end": float(fitted[-1, j]), f"{tag}slope": slope})
@@ -218,7 +225,8 @@ def _segment_table(frame, std, center, scale, segs, delta) -> pd.DataFrame:
 
 
 def changepoints(y: Any, preset: str = "timeseries", method: str = "exact",
-                 seed: int | None = None, **overrides: Any) -> ChangepointResult:
+                 seed: int | None = None, period: float | None = None, harmonics: int = 2,
+                 **overrides: Any) -> ChangepointResult:
     """Find the changepoints of a time series.
 
     Args:
@@ -229,6 +237,11 @@ def changepoints(y: Any, preset: str = "timeseries", method: str = "exact",
             a change at each step: ``O(T^2)``, seconds for a few thousand steps) or
             ``"online"`` (the particle filter, Figure 4: linear in ``T``; no posterior).
         seed: the online detector's seed (default 0).
+        period: a known period, in steps (12 for monthly data with a yearly cycle): adds a
+            third segment model, ``seasonal``, a level plus ``harmonics`` harmonics of it
+            (:class:`~cst_bayes.abstractions.seasonal.Seasonal`), so that the seasonal swing
+            is not read as changes.
+        harmonics: harmonics of ``period`` in the seasonal model (default 2).
         **overrides: ``[cst]`` settings that replace the preset's (``expected_length=50``,
             ``sigma2_v=1.0, beta_v=1.0``, ``max_particles``, ...), in standardised units.
 
@@ -267,7 +280,8 @@ def changepoints(y: Any, preset: str = "timeseries", method: str = "exact",
     columns = [f"c{j}" for j in range(std.shape[1])]
     data = pd.DataFrame(std, columns=columns)
     data[_TIME] = np.arange(len(frame)) / max(len(frame) - 1, 1)
-    config = _config(preset, columns, overrides)
+    data[_STEP] = np.arange(len(frame), dtype=float)
+    config = _config(preset, columns, overrides, period, harmonics)
     demo = Demonstration(data, reward=columns[0], name="series")
     config = resolve_auto(config, [demo]).resolved([demo])
     prob = None
@@ -280,7 +294,9 @@ def changepoints(y: Any, preset: str = "timeseries", method: str = "exact",
         segs = [(s.start, s.end, s.abstraction) for s in chain.segments]
         log_map = float(chain.log_map)
     delta = float(config.model_options.get("delta", 1e-4))
-    table = _segment_table(frame, std, center, scale, segs, delta)
+    library = config.build_library()
+    phi = np.asarray(library.features(demo))
+    table = _segment_table(frame, std, scale, center, segs, phi, list(library.names), delta)
     return ChangepointResult(locations=np.asarray([s for s, _, _ in segs[1:]], dtype=int),
                              segments=table, log_map=float(log_map), changepoint_prob=prob,
                              config=config, center=center, scale=scale, method=method,

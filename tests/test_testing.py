@@ -12,6 +12,7 @@ import pytest
 from cst_bayes.abstractions.constant import Constant
 from cst_bayes.abstractions.fourier import Fourier
 from cst_bayes.abstractions.polynomial import Polynomial
+from cst_bayes.abstractions.seasonal import Seasonal
 from cst_bayes.cli import main
 from cst_bayes.models.bayes_linear import BayesLinear
 from cst_bayes.models.mniw import MNIW
@@ -57,6 +58,7 @@ PLUGINS = [
     Constant.from_config(Constant.example_config),
     thirdparty.Radial.from_config(thirdparty.Radial.example_config),
     RewardNoise(**RewardNoise.example_config),
+    Seasonal.from_config(Seasonal.example_config),
 ]
 
 
@@ -208,7 +210,8 @@ def test_each_abstraction_property_can_fail(cls, check):
 
 
 def test_skip_is_a_pytest_skip_and_not_a_pass():
-    result = {r.name: r for r in run_checks(PLUGINS[-2])}["out_of_range_rejected_unless_clip"]
+    constant = next(p for p in PLUGINS if isinstance(p, Constant))
+    result = {r.name: r for r in run_checks(constant)}["out_of_range_rejected_unless_clip"]
     assert result.status == "skip" and "no ranges" in result.detail
     import unittest
 

@@ -116,3 +116,18 @@ def test_changepoints_command(tmp_path, capsys):
                  "--out", str(bad)]) == 2
     assert not bad.exists()
     assert "'nope' is missing" in capsys.readouterr().err
+
+
+def test_a_known_period_keeps_the_seasonal_swing_from_reading_as_changes():
+    """A 48-step sinusoid of amplitude 3 in noise of sd 0.3, with a level shift of 4 at 120:
+    with levels and trends only, the swing is read as dozens of changes (41 on this seed);
+    with the period given, the seasonal model finds the one change (within 3 steps)."""
+    rng = np.random.default_rng(0)
+    t = np.arange(240)
+    y = 3 * np.sin(2 * np.pi * t / 48) + np.where(t < 120, 0.0, 4.0) + rng.normal(0, 0.3, 240)
+    assert len(changepoints(y).locations) > 10
+    result = changepoints(y, period=48)
+    assert len(result.locations) == 1 and abs(int(result.locations[0]) - 120) <= 3
+    assert list(result.segments["model"]) == ["seasonal", "seasonal"]
+    for _, row in result.segments.iterrows():  # the fit's mean is the data's (0.1: shrinkage)
+        assert row["mean"] == pytest.approx(y[row["start"]:row["end"]].mean(), abs=0.1)
